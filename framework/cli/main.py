@@ -1,0 +1,83 @@
+"""Entry point of the ``hri`` command.
+
+Every sub-command is a module in this package exposing ``register(subparsers)``, which adds
+its parser and sets ``func`` (a callable taking the parsed arguments and returning an exit
+code). User errors (:class:`~framework.errors.HriError`) print as one-line messages with a
+non-zero exit; Ctrl-C exits 130; an unexpected failure prints a short internal-error line
+(``--debug`` shows the traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+from collections.abc import Sequence
+
+from framework import __version__
+from framework.errors import HriError
+
+#: Sub-command modules, in the order ``hri --help`` lists them.
+COMMAND_MODULES: tuple[str, ...] = (
+    "run", "validate", "schema", "actions", "replay", "timeline",
+    "generate", "rules", "explain", "train", "experiment", "reproduce",
+    "serve", "perceive",
+)
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that exits 2 with one clear line (no usage dump on stdout)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.print_usage(sys.stderr)
+        print(f"{self.prog}: error: {message}", file=sys.stderr)
+        raise SystemExit(2)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="hri", description="adaptive-hri: run, validate and study adaptive "
+                                             "human-robot interaction scenarios.")
+    parser.add_argument("--version", action="version", version=f"adaptive-hri {__version__}")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
+    parser.add_argument("-v", "--verbose", action="store_true", help="log more")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for name in COMMAND_MODULES:
+        try:
+            module = importlib.import_module(f"framework.cli.{name}_cmd")
+        except ModuleNotFoundError as exc:
+            if exc.name == f"framework.cli.{name}_cmd":
+                continue
+            raise
+        module.register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
+                        format="%(levelname)s %(name)s: %(message)s")
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except HriError as exc:
+        print(f"error: {exc}" if "\n" not in str(exc) else str(exc), file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return 0
+    except Exception as exc:  # noqa: BLE001 - last line of defence: no raw tracebacks
+        if args.debug:
+            raise
+        print(f"internal error: {type(exc).__name__}: {exc} (run with --debug for details; "
+              "please report this)", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
