@@ -32,7 +32,7 @@ import inspect
 import logging
 from collections import deque
 from collections.abc import AsyncIterator, Awaitable, Callable
-from enum import Enum
+from enum import StrEnum
 from typing import Any
 
 from framework.clock import Clock, VirtualClock
@@ -45,7 +45,7 @@ log = logging.getLogger("adaptive_hri.bus")
 Handler = Callable[[Message], Awaitable[None] | None]
 
 
-class OverflowPolicy(str, Enum):
+class OverflowPolicy(StrEnum):
     DROP_OLDEST = "drop_oldest"
     DROP_NEWEST = "drop_newest"
     BLOCK = "block"
@@ -240,7 +240,7 @@ class EventBus:
 
     async def _run_handler(self, sub: Subscription, handler: Handler) -> None:
         is_async = inspect.iscoroutinefunction(handler) or inspect.iscoroutinefunction(
-            getattr(handler, "__call__", None))
+            type(handler).__call__)
         while True:
             message = await sub.get()
             try:
