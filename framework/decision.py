@@ -167,3 +167,25 @@ class FixedPolicyDecision(DecisionModule):
             if action in context.candidates:
                 return Decision(action=action, reason="fixed policy")
         return Decision(action=context.candidates[0], reason="fixed policy (fallback)")
+
+
+def decide_now(module: DecisionModule, context: DecisionContext) -> Decision:
+    """Call ``module.decide`` from synchronous code (the simulator's batch path).
+
+    A module whose ``decide`` never suspends (random, fixed, MPC over a local model) is driven
+    directly, with no event loop; one that does suspend (e.g. a remote module) runs on a
+    private event loop.
+    """
+    coro = module.decide(context)
+    try:
+        coro.send(None)
+    except StopIteration as stop:
+        return stop.value  # type: ignore[no-any-return]
+    coro.close()
+    import asyncio
+
+    loop = asyncio.new_event_loop()
+    try:
+        return loop.run_until_complete(module.decide(context))
+    finally:
+        loop.close()
