@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import string
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, TypeVar
 
@@ -60,6 +61,7 @@ class EventError(ValueError):
 
 
 _REGISTRY: dict[str, type[Event]] = {}
+_TOPIC_FIELDS: dict[type, tuple[str, ...]] = {}
 
 E = TypeVar("E", bound="Event")
 
@@ -77,7 +79,14 @@ class Event:
 
     @property
     def topic(self) -> str:
-        return self.TOPIC.format(**{f.name: getattr(self, f.name) for f in dataclasses.fields(self)})
+        cls = type(self)
+        names = _TOPIC_FIELDS.get(cls)
+        if names is None:
+            names = _TOPIC_FIELDS[cls] = tuple(
+                f for _, f, _, _ in string.Formatter().parse(cls.TOPIC) if f)
+        if not names:
+            return cls.TOPIC
+        return cls.TOPIC.format_map({n: getattr(self, n) for n in names})
 
     @classmethod
     def type_name(cls) -> str:
