@@ -244,6 +244,8 @@ class RobotStateChanged(Event):
     TOPIC: ClassVar[str] = "robot/{robot}/state"
     robot: str = "pepper"
     state: dict[str, Any] = field(default_factory=dict)
+    #: What changed it: an adaptive action name, ``gaze_strategy:<s>``, ``talk_start``, ...
+    cause: str = ""
 
 
 @event
