@@ -353,6 +353,9 @@ class DecisionRequest(Event):
     request_id: str = ""
     client: str = ""
     context: dict[str, Any] = field(default_factory=dict)
+    #: ``decide`` (``context`` is a DecisionContext), ``feedback`` (a Feedback) or ``end_talk``
+    #: (``{"talk": n}``); see :mod:`framework.decision_service`.
+    kind: str = "decide"
 
 
 @event
