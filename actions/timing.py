@@ -1,0 +1,28 @@
+"""The ``wait`` action: pause the script for some seconds of clock time.
+
+Under the virtual clock a wait costs no wall time; under ``--realtime`` it is a real pause.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+from actions.base import Action, ActionContext, register_action
+
+
+@register_action
+class Wait(Action):
+    """Pause for ``seconds`` (through the run's clock, never a bare sleep)."""
+
+    name: ClassVar[str] = "wait"
+    description: ClassVar[str] = "Pause for a number of seconds."
+    parameters: ClassVar[dict[str, Any]] = {
+        "type": "object",
+        "properties": {"seconds": {"type": "number", "minimum": 0,
+                                   "description": "how long to wait, in seconds"}},
+        "required": ["seconds"],
+        "additionalProperties": False,
+    }
+
+    async def execute(self, ctx: ActionContext, params: dict[str, Any]) -> None:
+        await ctx.clock.sleep(float(params["seconds"]))

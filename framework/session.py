@@ -1,0 +1,331 @@
+"""A session: one activity script run for N talks with one simulated person (what ``hri run`` does).
+
+:func:`run_session` builds everything a run needs and tears it down again, also on Ctrl-C:
+
+* the **clock** - :class:`~framework.clock.VirtualClock` by default (a 12-question interview
+  takes milliseconds), :class:`~framework.clock.WallClock` with ``realtime`` (``speed`` > 1
+  runs faster than real time). A run with a ``broker`` always uses the wall clock, because
+  remote peers live in real time;
+* the **bus** and its **transport** - in-process, or MQTT when ``broker`` is set;
+* the **robot** - a :class:`~simulator.pepper.SimulatedPepper` talking to the simulated user
+  ``simulator.users.create_user(persona, individual, seed)``;
+* the **decision module** - ``DECISION_MODULES.get(name)`` called with the subset of
+  ``{seed, bus, clock, person, **decision_options}`` its signature accepts;
+* the **subscribers** - the live transcript (unless ``transcript=False``) and the JSON Lines
+  event log (``log``).
+
+Each talk draws the robot's gaze strategy from human / stare / random with a seeded RNG (the
+paper's Algorithm 2) unless ``gaze_strategy`` fixes it (a ``gaze_strategy`` step in the script
+still changes it while the talk runs), resets the robot's expressive state, runs the script's
+planner, and then calls ``decision.end_talk(talk)``, where learning modules adapt.
+
+Same seed, same script, virtual clock -> byte-identical event logs.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import importlib
+import inspect
+import logging
+import os
+import random
+import signal
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from framework.bus import EventBus
+from framework.clock import Clock, VirtualClock, WallClock
+from framework.decision import DECISION_MODULES, DecisionModule
+from framework.errors import ConfigError
+from framework.eventlog import EventLogWriter
+from framework.events import GAZE_STRATEGIES, LogMessage
+from framework.registry import load_module
+from framework.reward import PAPER_REWARD, RewardFunction
+from framework.transport import InProcessTransport, Transport
+
+if TYPE_CHECKING:
+    from rich.console import Console
+
+    from framework.planner import TalkResult
+    from simulator.user import SimulatedUser
+
+log = logging.getLogger("adaptive_hri.session")
+
+#: Decision modules that live in optional framework modules, imported only when asked for.
+BUILTIN_DECISION_MODULES: dict[str, str] = {"mpc": "framework.mpc", "remote": "framework.remote_decision"}
+
+
+@dataclass
+class SessionConfig:
+    """Everything that defines a run (the ``hri run`` options)."""
+
+    script: Path
+    seed: int = 0
+    realtime: bool = False
+    speed: float = 1.0
+    decision: str = "mpc"
+    decision_options: dict[str, Any] = field(default_factory=dict)
+    talks: int = 1
+    persona: str = "talkative"
+    individual: int | None = None
+    log: Path | None = None
+    transcript: bool = True
+    broker: str | None = None
+    actions_modules: list[str] = field(default_factory=list)
+    variables: dict[str, Any] = field(default_factory=dict)
+    #: Fix the robot's gaze strategy for every talk (None: drawn per talk from the seed).
+    gaze_strategy: str | None = None
+    reward: RewardFunction = PAPER_REWARD
+    #: Where the transcript goes (a rich Console on stdout by default).
+    console: Console | None = None
+
+
+@dataclass
+class SessionResult:
+    """What a run produced."""
+
+    talks: list[TalkResult]
+    interrupted: bool = False
+    log: Path | None = None
+    events_logged: int = 0
+    wall_s: float = 0.0
+    clock_s: float = 0.0
+    gaze_strategies: list[str] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return not self.interrupted and all(t.status == "completed" for t in self.talks)
+
+
+def make_clock(realtime: bool, speed: float = 1.0) -> Clock:
+    """The run's clock: virtual unless ``realtime``."""
+    if speed <= 0:
+        raise ConfigError(f"--speed must be positive (got {speed})")
+    return WallClock(speed) if realtime else VirtualClock()
+
+
+def make_transport(broker: str | None) -> Transport:
+    """In-process, or MQTT to ``broker`` (imported lazily: only MQTT runs need aiomqtt)."""
+    if broker is None:
+        return InProcessTransport()
+    try:
+        from framework.mqtt_transport import MqttTransport
+    except ModuleNotFoundError as exc:
+        if exc.name == "framework.mqtt_transport":
+            raise ConfigError("--broker: the MQTT transport (framework.mqtt_transport) is not "
+                              "available in this installation") from None
+        raise
+    return MqttTransport(broker)
+
+
+def _accepted_kwargs(factory: Callable[..., Any]) -> tuple[set[str], bool]:
+    try:
+        sig = inspect.signature(factory)
+    except (TypeError, ValueError):
+        return set(), True
+    names = {p.name for p in sig.parameters.values()
+             if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)}
+    any_kw = any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values())
+    return names, any_kw
+
+
+def make_decision_module(name: str, *, seed: int = 0, bus: EventBus | None = None, clock: Clock | None = None,
+                         person: str = "", options: dict[str, Any] | None = None) -> DecisionModule:
+    """Build the registered decision module ``name`` with the keyword arguments it accepts.
+
+    The framework-provided ``seed``, ``bus``, ``clock`` and ``person`` are passed where the
+    factory's signature has them; a user-given option (``options``) the module does not take
+    is an error rather than silently ignored.
+    """
+    options = dict(options or {})
+    if name not in DECISION_MODULES and name in BUILTIN_DECISION_MODULES:
+        try:
+            importlib.import_module(BUILTIN_DECISION_MODULES[name])
+        except ModuleNotFoundError as exc:
+            if exc.name != BUILTIN_DECISION_MODULES[name]:
+                raise
+    if name not in DECISION_MODULES:
+        known = ", ".join(DECISION_MODULES) or "none"
+        hint = (f" ({BUILTIN_DECISION_MODULES[name]} is not available in this installation)"
+                if name in BUILTIN_DECISION_MODULES else "")
+        raise ConfigError(f"decision module {name!r} is not registered{hint}; available: {known} "
+                          f"(choose one with --decision)")
+    factory = DECISION_MODULES.get(name)
+    names, any_kw = _accepted_kwargs(factory)
+    unknown = sorted(k for k in options if not any_kw and k not in names)
+    if unknown:
+        raise ConfigError(f"decision module {name!r} does not take option(s) {', '.join(unknown)} "
+                          f"(it takes: {', '.join(sorted(names)) or 'none'})")
+    provided: dict[str, Any] = {"seed": seed, "bus": bus, "clock": clock, "person": person}
+    kwargs = {k: v for k, v in provided.items() if any_kw or k in names}
+    kwargs.update(options)
+    try:
+        module = factory(**kwargs)
+    except ConfigError:
+        raise
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"decision module {name!r}: {exc}") from None
+    if not isinstance(module, DecisionModule):
+        raise ConfigError(f"decision module {name!r} did not build a DecisionModule "
+                          f"(got {type(module).__name__})")
+    return module
+
+
+def make_user(persona: str, individual: int | None, seed: int) -> SimulatedUser:
+    """The simulated person of a run (the simulator's ``create_user``)."""
+    try:
+        from simulator.users import create_user
+    except ModuleNotFoundError as exc:  # the simulator engineer's module has not landed yet
+        if exc.name != "simulator.users":
+            raise
+        from simulator.simple_user import create_user
+    return create_user(persona, individual, seed)
+
+
+def person_id(persona: str, individual: int | None) -> str:
+    return persona if individual is None else f"{persona}#{individual}"
+
+
+class Session:
+    """One run; :func:`run_session` is the synchronous entry point."""
+
+    def __init__(self, config: SessionConfig) -> None:
+        self.config = config
+        self.interrupted = False
+        self.results: list[TalkResult] = []
+        self.gaze_strategies: list[str] = []
+        self.writer: EventLogWriter | None = None
+        self.transcript: Any = None
+        self.clock: Clock | None = None
+        self._talks_task: asyncio.Task[None] | None = None
+
+    def prepare(self) -> Any:
+        """Load plugins and the script (raises ValidationError / ConfigError before anything runs)."""
+        cfg = self.config
+        if cfg.talks < 1:
+            raise ConfigError(f"--talks must be at least 1 (got {cfg.talks})")
+        if cfg.gaze_strategy is not None and cfg.gaze_strategy not in GAZE_STRATEGIES:
+            raise ConfigError(f"gaze strategy {cfg.gaze_strategy!r} is not one of "
+                              f"{', '.join(GAZE_STRATEGIES)}")
+        import actions  # noqa: F401 - registers the built-in actions
+
+        for spec in cfg.actions_modules:
+            load_module(spec)
+        from framework.script_loader import load_script
+
+        return load_script(cfg.script)
+
+    def run(self) -> SessionResult:
+        script = self.prepare()
+        cfg = self.config
+        self.clock = clock = make_clock(cfg.realtime or cfg.broker is not None, cfg.speed)
+        t0 = time.perf_counter()
+        try:
+            clock.run(self._main(script, clock))
+        except KeyboardInterrupt:  # a second Ctrl-C, or one before the handler was installed
+            self.interrupted = True
+        finally:
+            if self.writer is not None:
+                self.writer.close()
+        return SessionResult(talks=self.results, interrupted=self.interrupted, log=cfg.log,
+                             events_logged=self.writer.count if self.writer else 0,
+                             wall_s=time.perf_counter() - t0, clock_s=clock.now(),
+                             gaze_strategies=self.gaze_strategies)
+
+    def _on_signal(self) -> None:
+        self.interrupted = True
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            with contextlib.suppress(Exception):
+                loop.remove_signal_handler(sig)  # a second Ctrl-C interrupts hard
+        if self._talks_task is not None:
+            self._talks_task.cancel()
+
+    async def _main(self, script: Any, clock: Clock) -> None:
+        from simulator.pepper import SimulatedPepper
+
+        cfg = self.config
+        loop = asyncio.get_running_loop()
+        installed: list[signal.Signals] = []
+        if sys.platform != "win32":
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                try:
+                    loop.add_signal_handler(sig, self._on_signal)
+                    installed.append(sig)
+                except (ValueError, RuntimeError, NotImplementedError):  # not the main thread
+                    pass
+        transport = make_transport(cfg.broker)
+        origin = "local" if cfg.broker is None else f"hri-run-{os.getpid()}"
+        bus = EventBus(clock, transport, origin=origin)
+        if cfg.log is not None:
+            self.writer = EventLogWriter(cfg.log)
+            self.writer.attach(bus)
+        if cfg.transcript:
+            from framework.transcript import Transcript
+
+            self.transcript = Transcript(cfg.console)
+            self.transcript.attach(bus)
+        robot: SimulatedPepper | None = None
+        decision: DecisionModule | None = None
+        try:
+            await bus.start()
+            person = person_id(cfg.persona, cfg.individual)
+            user = make_user(cfg.persona, cfg.individual, cfg.seed)
+            robot = SimulatedPepper(user)
+            await robot.setup(bus, clock)
+            decision = make_decision_module(cfg.decision, seed=cfg.seed, bus=bus, clock=clock, person=person,
+                                            options=cfg.decision_options)
+            await decision.setup()
+            bus.publish_nowait(LogMessage(message=f"session: {Path(cfg.script).name}, seed {cfg.seed}, "
+                                                  f"decision {cfg.decision}, person {person}, "
+                                                  f"{cfg.talks} talk(s)"))
+            self._talks_task = loop.create_task(self._talks(script, bus, clock, robot, decision, person))
+            try:
+                await self._talks_task
+            except asyncio.CancelledError:
+                if not self.interrupted:
+                    raise
+            if self.interrupted:
+                bus.publish_nowait(LogMessage(level="warning",
+                                              message="interrupted: run stopped by the user"))
+        finally:
+            for sig in installed:
+                with contextlib.suppress(Exception):
+                    loop.remove_signal_handler(sig)
+            if robot is not None:
+                await robot.shutdown()
+            if decision is not None:
+                with contextlib.suppress(Exception):
+                    await decision.shutdown()
+            await bus.stop()
+            if self.writer is not None:
+                self.writer.close()
+
+    async def _talks(self, script: Any, bus: EventBus, clock: Clock, robot: Any, decision: DecisionModule,
+                     person: str) -> None:
+        from framework.planner import Planner
+
+        cfg = self.config
+        rng = random.Random(f"gaze-strategy:{cfg.seed}")
+        for talk in range(cfg.talks):
+            strategy = cfg.gaze_strategy or rng.choice(GAZE_STRATEGIES)
+            self.gaze_strategies.append(strategy)
+            await robot.start_talk(talk, strategy)
+            planner = Planner(script, bus=bus, clock=clock, robot=robot, decision=decision, talk=talk,
+                              variables=dict(cfg.variables), reward=cfg.reward, person=person)
+            result = await planner.run()
+            self.results.append(result)
+            if self.interrupted or result.status != "completed":
+                break
+            await decision.end_talk(talk)
+
+
+def run_session(config: SessionConfig) -> SessionResult:
+    """Run a session synchronously (see the module docs); Ctrl-C stops it cleanly."""
+    return Session(config).run()
