@@ -135,15 +135,10 @@ def _accepted_kwargs(factory: Callable[..., Any]) -> tuple[set[str], bool]:
     return names, any_kw
 
 
-def make_decision_module(name: str, *, seed: int = 0, bus: EventBus | None = None, clock: Clock | None = None,
-                         person: str = "", options: dict[str, Any] | None = None) -> DecisionModule:
-    """Build the registered decision module ``name`` with the keyword arguments it accepts.
-
-    The framework-provided ``seed``, ``bus``, ``clock`` and ``person`` are passed where the
-    factory's signature has them; a user-given option (``options``) the module does not take
-    is an error rather than silently ignored.
-    """
-    options = dict(options or {})
+def decision_factory(name: str) -> Callable[..., DecisionModule]:
+    """The registered factory of decision module ``name``; built-in optional modules (``mpc``,
+    ``remote``) are imported on first use. Raises a :class:`ConfigError` naming the
+    available modules when ``name`` is unknown."""
     if name not in DECISION_MODULES and name in BUILTIN_DECISION_MODULES:
         try:
             importlib.import_module(BUILTIN_DECISION_MODULES[name])
@@ -156,7 +151,34 @@ def make_decision_module(name: str, *, seed: int = 0, bus: EventBus | None = Non
                 if name in BUILTIN_DECISION_MODULES else "")
         raise ConfigError(f"decision module {name!r} is not registered{hint}; available: {known} "
                           f"(choose one with --decision)")
-    factory = DECISION_MODULES.get(name)
+    return DECISION_MODULES.get(name)
+
+
+_LOADED_PLUGINS: set[str] = set()
+
+
+def load_action_modules(specs: list[str]) -> None:
+    """Register the built-in actions and import each ``--actions`` module once per process."""
+    import actions  # noqa: F401 - registers the built-in actions
+
+    for spec in specs:
+        key = str(Path(spec).resolve()) if spec.endswith(".py") or "/" in spec else spec
+        if key in _LOADED_PLUGINS:
+            continue
+        load_module(spec)
+        _LOADED_PLUGINS.add(key)
+
+
+def make_decision_module(name: str, *, seed: int = 0, bus: EventBus | None = None, clock: Clock | None = None,
+                         person: str = "", options: dict[str, Any] | None = None) -> DecisionModule:
+    """Build the registered decision module ``name`` with the keyword arguments it accepts.
+
+    The framework-provided ``seed``, ``bus``, ``clock`` and ``person`` are passed where the
+    factory's signature has them; a user-given option (``options``) the module does not take
+    is an error rather than silently ignored.
+    """
+    options = dict(options or {})
+    factory = decision_factory(name)
     names, any_kw = _accepted_kwargs(factory)
     unknown = sorted(k for k in options if not any_kw and k not in names)
     if unknown:
@@ -213,10 +235,7 @@ class Session:
         if cfg.gaze_strategy is not None and cfg.gaze_strategy not in GAZE_STRATEGIES:
             raise ConfigError(f"gaze strategy {cfg.gaze_strategy!r} is not one of "
                               f"{', '.join(GAZE_STRATEGIES)}")
-        import actions  # noqa: F401 - registers the built-in actions
-
-        for spec in cfg.actions_modules:
-            load_module(spec)
+        load_action_modules(cfg.actions_modules)
         from framework.script_loader import load_script
 
         return load_script(cfg.script)

@@ -1,0 +1,34 @@
+"""``hri replay LOG``: print the transcript of a recorded session again.
+
+The log is validated first (a broken line is reported as ``FILE:LINE: message``); the same
+renderer as the live ``hri run`` transcript is used, so the output matches what was shown live.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from rich.console import Console
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser("replay", help="print the transcript of a recorded event log",
+                              description="Print the transcript of a JSON Lines event log written by "
+                                          "'hri run --log FILE'.")
+    p.add_argument("log", type=Path, metavar="LOG", help="event log (JSON Lines)")
+    p.add_argument("--top", type=int, default=3, metavar="K",
+                   help="candidates shown per decision (default 3)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from framework.eventlog import read_log
+    from framework.transcript import Transcript
+
+    messages = read_log(args.log)
+    transcript = Transcript(Console(highlight=False), top=max(1, args.top))
+    transcript.render(messages)
+    transcript.print_summary()
+    return 0

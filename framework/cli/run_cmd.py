@@ -1,0 +1,126 @@
+"""``hri run SCRIPT``: validate an activity script, then run it on the simulated Pepper.
+
+The run prints a live transcript (``--quiet`` skips it), writes every bus event to ``--log``
+as JSON Lines, and is reproducible byte for byte with ``--seed``. Ctrl-C stops it cleanly
+(the log is flushed) and exits 130.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from rich.console import Console
+
+from framework.errors import ConfigError
+from framework.events import GAZE_STRATEGIES
+
+EXIT_INTERRUPTED = 130
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "run", help="run an activity script on the simulated robot",
+        description="Validate SCRIPT, then run it on the simulated Pepper with a simulated user, printing "
+                    "a live transcript. Virtual time by default (an interview takes milliseconds); "
+                    "--realtime or --speed for wall-clock time.")
+    p.add_argument("script", type=Path, metavar="SCRIPT", help="activity script (YAML)")
+    p.add_argument("--seed", type=int, default=0, help="seed of every random choice (default 0)")
+    p.add_argument("--realtime", action="store_true", help="run in wall-clock time instead of virtual time")
+    p.add_argument("--speed", type=float, default=None, metavar="X",
+                   help="wall-clock run X times faster than real time (implies --realtime)")
+    p.add_argument("--log", type=Path, default=None, metavar="FILE",
+                   help="write every bus event as JSON Lines to FILE")
+    p.add_argument("--decision", default="mpc", metavar="NAME",
+                   help="decision module (default mpc; also random, fixed, ...)")
+    p.add_argument("--model", type=Path, default=None, metavar="FILE", help="user model file for the MPC")
+    p.add_argument("--horizon", type=int, default=None, metavar="H", help="MPC prediction horizon")
+    p.add_argument("--adapt", action="store_true", help="let the decision module adapt between talks")
+    p.add_argument("--talks", type=int, default=1, metavar="N",
+                   help="run the script N times with the same simulated person (default 1)")
+    p.add_argument("--persona", default="talkative", metavar="P", help="simulated user's persona")
+    p.add_argument("--individual", type=int, default=None, metavar="SEED",
+                   help="sample an individual around the persona with this seed")
+    p.add_argument("--gaze-strategy", choices=GAZE_STRATEGIES, default=None,
+                   help="fix the robot's gaze strategy (default: drawn per talk from the seed)")
+    p.add_argument("--broker", default=None, metavar="URL",
+                   help="distribute the bus over MQTT (mqtt://host:port); implies --realtime")
+    p.add_argument("--actions", action="append", default=[], metavar="MODULE",
+                   help="import custom actions from a module or .py file (repeatable)")
+    p.add_argument("--var", action="append", default=[], metavar="K=V",
+                   help="set a script variable (repeatable; V is parsed as JSON when it can be)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no transcript, one summary line")
+    p.set_defaults(func=run)
+
+
+def parse_vars(items: list[str]) -> dict[str, Any]:
+    """``k=v`` pairs; ``v`` is JSON when it parses (numbers, true, lists), else a string."""
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, raw = item.partition("=")
+        key = key.strip()
+        if not sep or not key.isidentifier():
+            raise ConfigError(f"--var {item!r}: expected NAME=VALUE with NAME an identifier")
+        try:
+            out[key] = json.loads(raw)
+        except json.JSONDecodeError:
+            out[key] = raw
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    from framework.session import Session, SessionConfig, decision_factory, load_action_modules
+    from framework.validation import validate_file
+
+    load_action_modules(list(args.actions))
+    problems = validate_file(args.script)
+    if problems:
+        for problem in problems:
+            print(problem, file=sys.stderr)
+        n = len(problems)
+        print(f"error: {args.script} has {n} problem{'s' if n != 1 else ''}; not running it "
+              f"(check with: hri validate {args.script})", file=sys.stderr)
+        return 1
+    decision_factory(args.decision)  # fail before anything starts if the module is unknown
+    options: dict[str, Any] = {}
+    if args.model is not None:
+        options["model"] = args.model
+    if args.horizon is not None:
+        if args.horizon < 1:
+            raise ConfigError(f"--horizon must be at least 1 (got {args.horizon})")
+        options["horizon"] = args.horizon
+    if args.adapt:
+        options["adapt"] = True
+    console = Console(highlight=False)
+    cfg = SessionConfig(script=args.script, seed=args.seed, realtime=args.realtime or args.speed is not None,
+                        speed=args.speed if args.speed is not None else 1.0, decision=args.decision,
+                        decision_options=options, talks=args.talks, persona=args.persona,
+                        individual=args.individual, log=args.log, transcript=not args.quiet,
+                        broker=args.broker, actions_modules=list(args.actions),
+                        variables=parse_vars(args.var), gaze_strategy=args.gaze_strategy, console=console)
+    session = Session(cfg)
+    result = session.run()
+    if session.transcript is not None:
+        session.transcript.print_summary()
+    rounds = sum(len(t.rounds) for t in result.talks)
+    decisions = sum(len(t.decisions) for t in result.talks)
+    rewards = [d.feedback.reward for t in result.talks for d in t.decisions if d.feedback is not None]
+    mean = f", mean reward {sum(rewards) / len(rewards):+.3f}" if rewards else ""
+    where = f"; {result.events_logged} events logged to {result.log}" if result.log else ""
+    time_kind = "virtual" if not cfg.realtime and cfg.broker is None else "clock"
+    line = (f"{len(result.talks)} talk(s), {rounds} rounds, {decisions} decisions{mean}{where} "
+            f"({result.clock_s:.1f} s {time_kind} time, {result.wall_s:.2f} s wall)")
+    if result.interrupted:
+        print(f"interrupted: {line}; log flushed" if result.log else f"interrupted: {line}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    failed = [t for t in result.talks if t.status != "completed"]
+    if failed:
+        for t in failed:
+            print(f"error: talk {result.talks.index(t) + 1} {t.status}: {t.error or 'no detail'}",
+                  file=sys.stderr)
+        return 1
+    console.print(line, highlight=False)
+    return 0
