@@ -38,12 +38,9 @@ def describe_parameters(schema: dict[str, Any]) -> str:
         else:
             t = spec.get("type", "any")
             kind = "|".join(t) if isinstance(t, list) else str(t)
-        bounds = []
-        if "minimum" in spec:
-            bounds.append(f">= {spec['minimum']}")
-        if "maximum" in spec:
-            bounds.append(f"<= {spec['maximum']}")
-        extra = f" {' '.join(bounds)}" if bounds else ""
+        lo, hi = spec.get("minimum"), spec.get("maximum")
+        extra = (f" {lo}..{hi}" if lo is not None and hi is not None else f" >= {lo}" if lo is not None
+                 else f" <= {hi}" if hi is not None else "")
         parts.append(f"{name}: {kind}{extra}{' (required)' if name in required else ''}")
     return "; ".join(parts)
 
