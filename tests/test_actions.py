@@ -133,7 +133,8 @@ def test_parameter_schemas_are_valid_json_schema(name: str) -> None:
     ("louder", {}, True),
     ("louder", {"by": 2}, False),
 ])
-def test_parameters_are_checked_by_the_declared_schema(name: str, params: dict[str, Any], valid: bool) -> None:
+def test_parameters_are_checked_by_the_declared_schema(name: str, params: dict[str, Any],
+                                                       valid: bool) -> None:
     validator = jsonschema.Draft202012Validator(ACTIONS.get(name).parameters)
     assert validator.is_valid(params) is valid
 
@@ -200,7 +201,7 @@ def test_each_adaptive_action_changes_state_as_defined_once(action: str) -> None
     assert states == [start.apply(action) for start in starts]
     changed = [after != before for before, after in zip(starts, states, strict=True)]
     assert any(changed) is (action != "nothing")
-    assert all(after.gaze_strategy == before.gaze_strategy for before, after in zip(starts, states, strict=True))
+    assert [s.gaze_strategy for s in states] == [s.gaze_strategy for s in starts]
 
 
 # ----------------------------------------------------------------------------- speech and answers

@@ -27,7 +27,6 @@ from framework.events import (
 )
 from framework.topics import matches, validate_pattern
 
-
 CLOCK = VirtualClock()
 
 
@@ -181,7 +180,10 @@ def test_failing_async_subscriber_is_isolated_too() -> None:
 
 
 # ----------------------------------------------------------------------------- overflow
-def _fill(policy: OverflowPolicy, n: int = 10, maxsize: int = 4) -> tuple[list[str], int, list[OverflowEvent]]:
+Filled = tuple[list[str], int, list[OverflowEvent]]
+
+
+def _fill(policy: OverflowPolicy, n: int = 10, maxsize: int = 4) -> Filled:
     async def main() -> tuple[list[str], int, list[OverflowEvent]]:
         bus = new_bus()
         sub = bus.subscribe("perception/#", maxsize=maxsize, policy=policy, name="slow")
@@ -196,7 +198,7 @@ def _fill(policy: OverflowPolicy, n: int = 10, maxsize: int = 4) -> tuple[list[s
             events.append(o.event)
         return got, sub.dropped, events  # type: ignore[return-value]
 
-    return run(main())  # type: ignore[no-any-return]
+    return run(main())
 
 
 def test_overflow_drop_oldest_keeps_the_newest() -> None:
@@ -298,7 +300,9 @@ def test_unsubscribe_stops_delivery_and_ends_iteration() -> None:
 
 # ----------------------------------------------------------------------------- JSON
 def _example_value(f: dataclasses.Field[Any]) -> Any:
-    default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
+    default: Any = f.default
+    if default is dataclasses.MISSING:
+        default = f.default_factory()  # type: ignore[operator]
     if isinstance(default, bool):
         return not default
     if isinstance(default, int):
