@@ -1,0 +1,204 @@
+"""The expert-system engine: one sample in, one label out, with a trace of the rules that fired.
+
+Evaluation of a sample:
+
+1. assert the base facts (``sample``, ``emotion``, ``emotion_before``, ``gaze``; see
+   :mod:`simulator.expert_system.facts`) in one durable_rules session;
+2. for each priority level in order, assert that level's stage marker: the rules of the level
+   fire (their actions emit derived facts or record a label);
+3. stop at the first level that produced a label (the first label rule of that level in file
+   order wins); delete the session.
+
+durable_rules' traps (SPEC section 5) are handled here:
+
+* at most 1024 live sessions per ruleset: every sample uses the same session id, and the
+  session is deleted after the sample, also after errors, so memory stays bounded;
+* one registration per ruleset name per Host: each engine has its own private ``Host``
+  (with durable's background dispatch timers disabled: everything runs synchronously);
+* exceptions inside rule actions are swallowed by durable_rules: every action is wrapped, an
+  error is recorded and re-raised after the assert as :class:`~framework.errors.RuleError`
+  naming the rule and its line (the session's ``exception`` field is checked too);
+* ``MessageNotHandledException``: a base fact no rule looks at is fine (skipped); a sample that
+  reaches no label raises :class:`RuleError`, never a silent default.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from durable import engine as durable_engine
+
+from framework.errors import RuleError
+from framework.features import RoundObservation
+from framework.robot import ExpressiveState
+from simulator.expert_system.compiler import STAGE_KIND, compile_rules
+from simulator.expert_system.facts import sample_fields, share_facts
+from simulator.expert_system.language import Rule, RuleFile, load_rules
+
+RULES_DIR = Path(__file__).resolve().parent.parent / "rules"
+_SID = "sample"
+
+
+class _SyncHost(durable_engine.Host):
+    """A durable_rules Host without the background dispatch threads (we drive it synchronously)."""
+
+    def _run(self) -> None:  # durable starts 0.2 s timer threads here; not needed
+        return None
+
+
+@dataclass(frozen=True)
+class FiredRule:
+    rule: Rule
+
+    @property
+    def name(self) -> str:
+        return self.rule.name
+
+
+@dataclass
+class Judgement:
+    """The expert system's verdict on one sample."""
+
+    label: str
+    fired: list[Rule] = field(default_factory=list)
+    deciding: Rule | None = None
+    facts: dict[str, Any] = field(default_factory=dict)
+
+    def derived(self) -> list[str]:
+        return [r.target for r in self.fired if r.conclusion == "emit"]
+
+
+class RuleEngine:
+    """A compiled rule file on a private durable_rules Host."""
+
+    def __init__(self, rules: RuleFile, name: str = "persona") -> None:
+        self.rules = rules
+        self.levels = rules.levels
+        self._fired: list[Rule] = []
+        self._labels: list[Rule] = []
+        self._errors: list[tuple[Rule, BaseException]] = []
+        self.name = f"rules_{name}"
+        self.samples = 0
+        self.firings = 0
+        actions = {r.index: self._make_action(r) for r in rules.rules}
+        ruleset_name, definition = compile_rules(rules, self.name, actions)
+        self._host = _SyncHost()
+        self._host.register_rulesets({ruleset_name: definition})
+        self._ruleset = self._host.get_ruleset(ruleset_name)
+        used = {k for r in rules.rules for p in r.patterns for k in p.kinds}
+        self._uses = used
+
+    @classmethod
+    def from_file(cls, path: str | Path, name: str | None = None) -> RuleEngine:
+        p = Path(path)
+        return cls(load_rules(p), name or p.stem)
+
+    # ------------------------------------------------------------------ actions
+    def _make_action(self, rule: Rule) -> Any:
+        fired = self._fired
+        errors = self._errors
+        labels = self._labels
+        if rule.conclusion == "label":
+            def label_action(c: Any) -> None:
+                try:
+                    fired.append(rule)
+                    labels.append(rule)
+                except BaseException as exc:  # noqa: BLE001 - surfaced as RuleError
+                    errors.append((rule, exc))
+            return label_action
+        fact = {"kind": rule.target, "sid": _SID}
+
+        def emit_action(c: Any) -> None:
+            try:
+                fired.append(rule)
+                c.assert_fact(dict(fact))
+            except durable_engine.MessageObservedException:
+                pass  # the fact is already known (two matches of the same rule)
+            except durable_engine.MessageNotHandledException:
+                pass  # no rule uses this fact
+            except BaseException as exc:  # noqa: BLE001 - surfaced as RuleError
+                errors.append((rule, exc))
+        return emit_action
+
+    # ------------------------------------------------------------------ evaluation
+    def _assert(self, fact: dict[str, Any]) -> None:
+        try:
+            result = self._ruleset.assert_fact(fact)
+        except durable_engine.MessageNotHandledException:
+            return
+        except durable_engine.MessageObservedException:
+            return
+        # Actions run synchronously inside assert; do_actions drives them to completion.
+        err: list[Any] = [None]
+        state: list[Any] = [None]
+
+        def done(e: Any, s: Any) -> None:
+            err[0], state[0] = e, s
+        self._ruleset.do_actions(result, done)
+        if err[0] is not None:
+            raise RuleError(f"durable_rules failed while evaluating rules of {self.rules.file}: {err[0]}")
+        if isinstance(state[0], dict) and state[0].get("exception"):
+            raise RuleError(f"a rule action failed in {self.rules.file}: {state[0]['exception']}")
+
+    def evaluate_facts(self, sample: dict[str, Any], extra: Sequence[dict[str, Any]] = ()) -> Judgement:
+        """Run the rules over a ``sample`` fact (fields as :func:`sample_fields`) and extra facts."""
+        self._fired.clear()
+        self._labels.clear()
+        self._errors.clear()
+        rs = self._ruleset
+        try:
+            self._assert({"sid": _SID, "kind": "sample", **sample})
+            for f in extra:
+                if f["kind"] in self._uses:
+                    self._assert({"sid": _SID, **f})
+            for level in self.levels:
+                self._assert({"sid": _SID, "kind": STAGE_KIND, "level": level})
+                if self._errors:
+                    rule, exc = self._errors[0]
+                    raise RuleError(f"{rule.file}:{rule.line}:{rule.col}: rule {rule.name} failed: "
+                                    f"{type(exc).__name__}: {exc}")
+                if self._labels:
+                    break
+        finally:
+            try:
+                rs.delete_state(_SID)
+            except Exception:  # noqa: BLE001 - nothing to delete
+                pass
+        self.samples += 1
+        self.firings += len(self._fired)
+        if not self._labels:
+            raise RuleError(f"{self.rules.file}: no rule concluded a label for this sample "
+                            f"(fired: {', '.join(r.name for r in self._fired) or 'none'}); add a rule "
+                            "that labels such samples (e.g. a low-priority 'then label neutral')")
+        deciding = min(self._labels, key=lambda r: r.index)
+        return Judgement(label=deciding.target, fired=list(self._fired), deciding=deciding, facts=sample)
+
+    def judge(self, before: RoundObservation, robot_before: ExpressiveState, action: str,
+              after: RoundObservation) -> Judgement:
+        """The label (with its trace) of ``action`` taken in ``robot_before`` between two rounds."""
+        fields = sample_fields(before, robot_before, action, after)
+        extra = (share_facts("emotion", after.emotions) + share_facts("emotion_before", before.emotions)
+                 + share_facts("gaze", after.gaze))
+        return self.evaluate_facts(fields, extra)
+
+
+def rules_path(persona: str) -> Path:
+    """The rule file of a shipped persona (``simulator/rules/<persona>.rules``)."""
+    return RULES_DIR / f"{persona}.rules"
+
+
+_ENGINES: dict[tuple[str, float], RuleEngine] = {}
+
+
+def engine_for(path: str | Path) -> RuleEngine:
+    """A cached engine per rule file (one per process: compiling ~70 rules takes a few ms)."""
+    p = Path(path)
+    key = (str(p.resolve()), p.stat().st_mtime)
+    eng = _ENGINES.get(key)
+    if eng is None:
+        eng = RuleEngine.from_file(p)
+        _ENGINES[key] = eng
+    return eng

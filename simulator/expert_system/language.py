@@ -1,0 +1,367 @@
+"""The rule-file language: the paper's notation made into a small, checked language.
+
+A rule file (``simulator/rules/<persona>.rules``) is a list of rules::
+
+    # a comment
+    rule mixed_emotion priority 15:
+        all(emotion & happy|surprise|neutral,
+            emotion & sad|fear|angry|disgust,
+            none(positive_emotion | negative_emotion | neutral_emotion))
+        then emit mixed_emotion
+
+    rule louder_when_loud priority 20:
+        all(sample & action == louder & volume == high)
+        then emit robot_too_loud
+
+    rule too_loud_is_bad priority 90:
+        all(robot_too_loud, negative_emotion | emotion_worsened)
+        then label bad
+
+Grammar (``|`` is OR, ``&`` is AND, ``,`` separates the facts that must all be present)::
+
+    rule     := 'rule' NAME 'priority' INT ':' 'all' '(' item (',' item)* ')' 'then' concl
+    item     := 'none' '(' pattern ')' | pattern
+    pattern  := kinds ('&' test)*            # one fact; kinds: NAME ('|' NAME)*
+    test     := FIELD OP literal ('|' literal)*   # OP: == != < <= > >=  (alternatives with == / !=)
+              | NAME ('|' NAME)*                  # shorthand for value == NAME|NAME (paper style)
+    concl    := 'emit' NAME | 'label' ('good' | 'bad' | 'neutral')
+
+Names may be quoted as in the paper (``'emotion' & 'happy'``). ``none(x)`` holds when no fact
+``x`` is present. Priorities order the rules: a smaller number runs earlier. Rules run level by
+level (all rules of one priority, then the next), so a rule sees exactly the facts derived by
+rules of smaller priority numbers; referring to a fact that only a later (or the same) level
+emits is an error. The first level that reaches a label ends the evaluation; if several label
+rules of that level match, the one written first in the file wins.
+
+Every problem is reported as ``FILE:LINE:COL: message`` (:class:`~framework.errors.ValidationError`).
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from framework.errors import Problem, ValidationError
+from framework.features import LABELS
+from simulator.expert_system.facts import BASE_FACTS
+
+_TOKEN = re.compile(r"""
+    (?P<ws>[ \t\r]+) | (?P<nl>\n) | (?P<comment>\#[^\n]*)
+  | (?P<num>-?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?)
+  | (?P<name>[A-Za-z_][A-Za-z0-9_]*) | (?P<qname>'[A-Za-z_][A-Za-z0-9_]*')
+  | (?P<op><=|>=|==|!=|<|>) | (?P<punct>[|&,():])
+""", re.VERBOSE)
+
+KEYWORDS = frozenset({"rule", "priority", "all", "none", "then", "emit", "label"})
+OPS = ("==", "!=", "<", "<=", ">", ">=")
+
+
+@dataclass(frozen=True)
+class Token:
+    kind: str  # name | num | op | punct | eof
+    text: str
+    line: int
+    col: int
+
+
+@dataclass(frozen=True)
+class Test:
+    """``field OP value(s)`` on one fact."""
+
+    field: str
+    op: str
+    values: tuple[str | float, ...]
+    line: int
+    col: int
+
+    def text(self) -> str:
+        vals = "|".join(str(v) for v in self.values)
+        return f"{self.field} {self.op} {vals}"
+
+
+@dataclass(frozen=True)
+class Pattern:
+    """One fact: its kind(s) and tests on its fields."""
+
+    kinds: tuple[str, ...]
+    tests: tuple[Test, ...]
+    negated: bool
+    line: int
+    col: int
+
+    def text(self) -> str:
+        s = " | ".join(self.kinds)
+        if self.tests:
+            s += " & " + " & ".join(t.text() for t in self.tests)
+        return f"none({s})" if self.negated else s
+
+
+@dataclass(frozen=True)
+class Rule:
+    name: str
+    priority: int
+    patterns: tuple[Pattern, ...]
+    conclusion: str  # "emit" | "label"
+    target: str      # fact name or label
+    index: int       # position in the file (0-based)
+    line: int
+    col: int
+    file: str = ""
+
+    def text(self) -> str:
+        body = ", ".join(p.text() for p in self.patterns)
+        return f"all({body}) then {self.conclusion} {self.target}"
+
+
+@dataclass
+class RuleFile:
+    file: str
+    rules: list[Rule] = field(default_factory=list)
+
+    @property
+    def levels(self) -> list[int]:
+        return sorted({r.priority for r in self.rules})
+
+    def by_name(self, name: str) -> Rule:
+        for r in self.rules:
+            if r.name == name:
+                return r
+        raise KeyError(name)
+
+
+class _Parser:
+    def __init__(self, text: str, file: str) -> None:
+        self.file = file
+        self.tokens = self._tokenize(text)
+        self.i = 0
+
+    def _tokenize(self, text: str) -> list[Token]:
+        out: list[Token] = []
+        line, line_start, pos = 1, 0, 0
+        while pos < len(text):
+            m = _TOKEN.match(text, pos)
+            col = pos - line_start + 1
+            if not m:
+                raise ValidationError([Problem(self.file, line, col,
+                                               f"unexpected character {text[pos]!r}")])
+            kind = m.lastgroup or ""
+            if kind == "nl":
+                line += 1
+                line_start = m.end()
+            elif kind == "qname":
+                out.append(Token("name", m.group()[1:-1], line, col))
+            elif kind not in ("ws", "comment"):
+                out.append(Token(kind, m.group(), line, col))
+            pos = m.end()
+        out.append(Token("eof", "", line, pos - line_start + 1))
+        return out
+
+    # -------------------------------------------------------------- helpers
+    def peek(self, k: int = 0) -> Token:
+        return self.tokens[min(self.i + k, len(self.tokens) - 1)]
+
+    def error(self, tok: Token, msg: str) -> ValidationError:
+        found = "end of file" if tok.kind == "eof" else repr(tok.text)
+        return ValidationError([Problem(self.file, tok.line, tok.col, f"{msg}, found {found}")])
+
+    def expect(self, text: str) -> Token:
+        tok = self.peek()
+        if tok.text != text or tok.kind == "eof":
+            raise self.error(tok, f"expected {text!r}")
+        self.i += 1
+        return tok
+
+    def name(self, what: str) -> Token:
+        tok = self.peek()
+        if tok.kind != "name" or tok.text in KEYWORDS:
+            raise self.error(tok, f"expected {what}")
+        self.i += 1
+        return tok
+
+    # -------------------------------------------------------------- grammar
+    def parse(self) -> RuleFile:
+        rf = RuleFile(self.file)
+        while self.peek().kind != "eof":
+            rf.rules.append(self.rule(len(rf.rules)))
+        return rf
+
+    def rule(self, index: int) -> Rule:
+        start = self.expect("rule")
+        name = self.name("a rule name")
+        self.expect("priority")
+        tok = self.peek()
+        if tok.kind != "num" or not re.fullmatch(r"\d+", tok.text):
+            raise self.error(tok, "expected an integer priority")
+        self.i += 1
+        priority = int(tok.text)
+        self.expect(":")
+        self.expect("all")
+        self.expect("(")
+        patterns = [self.item()]
+        while self.peek().text == ",":
+            self.i += 1
+            patterns.append(self.item())
+        self.expect(")")
+        self.expect("then")
+        tok = self.peek()
+        if tok.text == "emit":
+            self.i += 1
+            target = self.name("the name of the fact to emit").text
+            concl = "emit"
+        elif tok.text == "label":
+            self.i += 1
+            lab = self.peek()
+            if lab.text not in LABELS or lab.kind != "name":
+                raise self.error(lab, f"expected a label ({', '.join(LABELS)})")
+            self.i += 1
+            target, concl = lab.text, "label"
+        else:
+            raise self.error(tok, "expected 'emit' or 'label' after 'then'")
+        return Rule(name.text, priority, tuple(patterns), concl, target, index, start.line, start.col,
+                    self.file)
+
+    def item(self) -> Pattern:
+        tok = self.peek()
+        if tok.text == "none" and tok.kind == "name":
+            self.i += 1
+            self.expect("(")
+            p = self.pattern(negated=True, start=tok)
+            self.expect(")")
+            return p
+        return self.pattern(negated=False, start=tok)
+
+    def pattern(self, *, negated: bool, start: Token) -> Pattern:
+        kinds = [self.name("a fact name").text]
+        while self.peek().text == "|":
+            self.i += 1
+            kinds.append(self.name("a fact name after '|'").text)
+        tests: list[Test] = []
+        while self.peek().text == "&":
+            self.i += 1
+            tests.append(self.test())
+        return Pattern(tuple(kinds), tuple(tests), negated, start.line, start.col)
+
+    def test(self) -> Test:
+        first = self.name("a field name or value")
+        if self.peek().kind == "op":
+            op = self.peek().text
+            self.i += 1
+            values = [self.literal()]
+            while self.peek().text == "|":
+                self.i += 1
+                values.append(self.literal())
+            return Test(first.text, op, tuple(values), first.line, first.col)
+        values2: list[str | float] = [first.text]
+        while self.peek().text == "|":
+            self.i += 1
+            values2.append(self.name("a value after '|'").text)
+        return Test("value", "==", tuple(values2), first.line, first.col)
+
+    def literal(self) -> str | float:
+        tok = self.peek()
+        if tok.kind == "num":
+            self.i += 1
+            return float(tok.text)
+        if tok.kind == "name" and tok.text not in KEYWORDS:
+            self.i += 1
+            return tok.text
+        raise self.error(tok, "expected a number or a value name")
+
+
+def _check(rf: RuleFile) -> list[Problem]:
+    """Static checks: names, fields, values, and the priority hierarchy."""
+    problems: list[Problem] = []
+    seen: dict[str, Rule] = {}
+    emitted_at: dict[str, int] = {}  # fact -> smallest priority that emits it
+    for r in rf.rules:
+        if r.name in seen:
+            problems.append(Problem(rf.file, r.line, r.col, f"duplicate rule name {r.name!r} "
+                                                             f"(first at line {seen[r.name].line})"))
+        seen.setdefault(r.name, r)
+        if r.conclusion == "emit":
+            if r.target in BASE_FACTS:
+                problems.append(Problem(rf.file, r.line, r.col, f"rule {r.name}: cannot emit {r.target!r}, "
+                                                                 "it is a base fact"))
+            emitted_at[r.target] = min(r.priority, emitted_at.get(r.target, r.priority))
+    for r in rf.rules:
+        if not any(not p.negated for p in r.patterns):
+            problems.append(Problem(rf.file, r.line, r.col,
+                                    f"rule {r.name}: needs at least one fact that is present "
+                                    "(not only none(...))"))
+        for p in r.patterns:
+            base = [k for k in p.kinds if k in BASE_FACTS]
+            if base and len(base) != len(p.kinds):
+                problems.append(Problem(rf.file, p.line, p.col, "cannot mix base facts "
+                                        f"({', '.join(base)}) and derived facts in one pattern"))
+                continue
+            if len(set(base)) > 1:
+                problems.append(Problem(rf.file, p.line, p.col, "one pattern matches one base fact kind"))
+                continue
+            if base:
+                fields = BASE_FACTS[base[0]]
+                for t in p.tests:
+                    if t.field not in fields:
+                        known = sorted(fields)
+                        hint = (", ".join(known) if len(known) < 12 else
+                                "see docs/simulator.md (feature names, pos_after, d_contact, action, volume, ...)")
+                        problems.append(Problem(rf.file, t.line, t.col,
+                                                f"{base[0]} has no field {t.field!r} (known: {hint})"))
+                        continue
+                    allowed = fields[t.field]
+                    if allowed is None:  # numeric
+                        if any(isinstance(v, str) for v in t.values):
+                            problems.append(Problem(rf.file, t.line, t.col,
+                                                    f"{t.field} is a number: compare it with a number"))
+                        elif len(t.values) > 1 and t.op not in ("==", "!="):
+                            problems.append(Problem(rf.file, t.line, t.col,
+                                                    f"alternatives ('|') only work with == and != "
+                                                    f"(in {t.text()})"))
+                    else:
+                        if t.op not in ("==", "!="):
+                            problems.append(Problem(rf.file, t.line, t.col,
+                                                    f"{t.field} is a category: use == or != (not {t.op})"))
+                        bad = [v for v in t.values if v not in allowed]
+                        if bad:
+                            problems.append(Problem(rf.file, t.line, t.col,
+                                                    f"{t.field} cannot be {bad[0]!r} "
+                                                    f"(known: {', '.join(allowed)})"))
+                continue
+            for k in p.kinds:
+                if k not in emitted_at:
+                    problems.append(Problem(rf.file, p.line, p.col,
+                                            f"rule {r.name}: fact {k!r} is neither a base fact "
+                                            f"({', '.join(BASE_FACTS)}) nor emitted by any rule"))
+                elif emitted_at[k] >= r.priority:
+                    problems.append(Problem(rf.file, p.line, p.col,
+                                            f"rule {r.name} (priority {r.priority}) uses fact {k!r}, "
+                                            f"which is first emitted at priority {emitted_at[k]}: a rule "
+                                            "can only use facts of earlier levels (smaller numbers)"))
+            if p.tests:
+                t = p.tests[0]
+                problems.append(Problem(rf.file, t.line, t.col,
+                                        f"derived fact {p.kinds[0]!r} has no fields to test"))
+    if rf.rules and not any(r.conclusion == "label" for r in rf.rules):
+        problems.append(Problem(rf.file, 1, 1, "no rule concludes a label (then label good|bad|neutral)"))
+    if not rf.rules:
+        problems.append(Problem(rf.file, 1, 1, "rule file has no rules"))
+    return problems
+
+
+def parse_rules(text: str, file: str = "<rules>") -> RuleFile:
+    """Parse and check rule text; raises :class:`ValidationError` (FILE:LINE:COL) on problems."""
+    rf = _Parser(text, file).parse()
+    problems = _check(rf)
+    if problems:
+        raise ValidationError(problems)
+    return rf
+
+
+def load_rules(path: str | Path) -> RuleFile:
+    """Parse and check a rule file."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValidationError([Problem(str(p), 1, 1, f"cannot read rule file: {exc}")]) from None
+    return parse_rules(text, str(p))
