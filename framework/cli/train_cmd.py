@@ -1,0 +1,89 @@
+"""``hri train --data FILE --model NAME --out FILE``: train a user model and evaluate it.
+
+Trains on 75% of the dataset and prints, for the 25% held out (stratified by label, split by
+simulation so that rounds of one talk never sit on both sides), accuracy, macro and per-class
+F1 and the confusion matrix; then writes the model file with the feature-schema version and
+the training metadata (see :mod:`framework.user_models.files`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from rich.console import Console
+
+from framework.errors import ConfigError
+
+
+def register(subparsers: Any) -> None:
+    from framework.user_models import OUTLIER_METHODS, USER_MODELS
+
+    p = subparsers.add_parser(
+        "train", help="train a user model on a dataset and evaluate it",
+        description="Train user model NAME on 75%% of a dataset (CSV from 'hri generate'), print "
+                    "held-out accuracy, macro and per-class F1 and the confusion matrix, and write "
+                    "the model file.")
+    p.add_argument("--data", type=Path, required=True, metavar="FILE", help="dataset CSV")
+    p.add_argument("--model", required=True, metavar="NAME",
+                   help=f"user model ({', '.join(USER_MODELS)})")
+    p.add_argument("--outliers", choices=list(OUTLIER_METHODS), default="none",
+                   help="outlier removal before training (default none)")
+    p.add_argument("--out", type=Path, required=True, metavar="FILE", help="model file to write")
+    p.add_argument("--seed", type=int, default=0, help="seed of the split and the model (default 0)")
+    p.add_argument("--param", action="append", default=[], metavar="K=V",
+                   help="hyper-parameter override, e.g. n_estimators=100 (repeatable; V parsed as JSON)")
+    p.add_argument("--all-data", action="store_true",
+                   help="train on every row (no held-out split, no metrics)")
+    p.add_argument("--json", action="store_true", help="print the metrics as JSON instead of a table")
+    p.add_argument("--no-progress", action="store_true", help="no progress display")
+    p.set_defaults(func=run)
+
+
+def parse_params(items: list[str]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, raw = item.partition("=")
+        key = key.strip()
+        if not sep or not key.isidentifier():
+            raise ConfigError(f"--param {item!r}: expected NAME=VALUE")
+        try:
+            out[key] = json.loads(raw)
+        except json.JSONDecodeError:
+            out[key] = raw
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    from framework.dataset import read_dataset
+    from framework.training import metrics_table, train_model
+    from framework.user_models import USER_MODELS, save_model
+
+    if args.model not in USER_MODELS:
+        raise ConfigError(f"unknown user model {args.model!r} (known: {', '.join(USER_MODELS)})")
+    params = parse_params(args.param)
+    console = Console(highlight=False)
+    err = Console(stderr=True, highlight=False)
+    ds = read_dataset(args.data)
+    try:
+        result = train_model(ds, args.model, params, outliers=args.outliers, seed=args.seed,
+                             test_size=None if args.all_data else 0.25, source=str(args.data),
+                             progress=not args.no_progress and not args.json, console=err)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"cannot train {args.model!r} with {params}: {exc}") from None
+    save_model(result.model, args.out, result.metadata)
+    meta = result.metadata
+    if args.json:
+        shown = {k: v for k, v in meta.items() if k != "transition"}
+        print(json.dumps({"model": args.model, "out": str(args.out), **shown}, sort_keys=True))
+        return 0
+    console.print(f"{args.model}: trained on {meta['train_rows']} rows "
+                  f"({meta['outliers_removed']} outliers removed by {args.outliers}) "
+                  f"in {meta['train_seconds']:.1f} s; held out {meta['test_rows']} rows of "
+                  f"{meta['simulations']} simulations (split by simulation)")
+    if result.metrics is not None:
+        console.print(metrics_table(result.metrics, title=f"{args.model} on the held-out 25%"))
+    console.print(f"wrote {args.out}")
+    return 0
