@@ -1,0 +1,161 @@
+"""Test doubles for planner tests: a scripted robot and a recording decision module.
+
+:class:`ScriptedRobot` is a :class:`~framework.robot.RobotBackend` that "speaks" for a fixed
+time per word (through the clock) and, after every question, publishes the next scripted
+answer's perception events on the bus at their scripted times (through the clock), like a
+(very simple) simulated Pepper. Tests script exactly what the user does, so the planner's
+timeouts, interrupts and round recording can be checked precisely.
+"""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from actions.base import ACTIONS, Action, ActionContext, register_action
+from framework.decision import Decision, DecisionContext, DecisionModule, Feedback
+from framework.events import (
+    EmotionSample,
+    Event,
+    GazeSample,
+    QuestionDetected,
+    RobotSpeechFinished,
+    RobotSpeechStarted,
+    SilenceDetected,
+    SpeechEnded,
+    SpeechStarted,
+)
+from framework.features import RoundObservation
+from framework.robot import ADAPTIVE_ACTIONS, ExpressiveState, RobotBackend
+
+TimedEvents = list[tuple[float, Event]]
+SECONDS_PER_WORD = 0.25
+
+
+def ensure_builtin_actions() -> None:
+    """Import the built-in actions; register minimal stand-ins for any that are missing."""
+    try:
+        import actions  # noqa: F401 - registers the built-ins once they exist
+    except ImportError:  # pragma: no cover
+        pass
+
+    def make(name: str, params: dict[str, Any], body: Callable[[ActionContext, dict[str, Any]], Any],
+             adaptive: bool = False) -> None:
+        if name in ACTIONS:
+            return
+
+        async def execute(self: Action, ctx: ActionContext, p: dict[str, Any]) -> Any:
+            return await body(ctx, p)
+
+        cls = type(f"Stub_{name}", (Action,), {"name": name, "parameters": params, "adaptive": adaptive,
+                                               "execute": execute})
+        register_action(cls)
+
+    text = {"type": "object", "properties": {"text": {"type": "string"}}, "required": ["text"],
+            "additionalProperties": False}
+    make("say", text, lambda c, p: c.robot.say(p["text"]))
+    make("ask", text, lambda c, p: c.robot.say(p["text"], question=True))
+    make("wait", {"type": "object", "properties": {"seconds": {"type": "number", "minimum": 0}},
+                  "required": ["seconds"], "additionalProperties": False},
+         lambda c, p: c.clock.sleep(float(p["seconds"])))
+    make("gesture", {"type": "object", "properties": {"name": {"type": "string"}}, "required": ["name"],
+                     "additionalProperties": False}, lambda c, p: c.robot.gesture(p["name"]))
+    for a in ADAPTIVE_ACTIONS:
+        make(a, {"type": "object", "properties": {}, "additionalProperties": False},
+             lambda c, p, a=a: c.robot.apply_adaptive(a), adaptive=True)  # type: ignore[misc]
+
+
+def answer(duration: float = 5.0, *, emotion: str = "neutral", gaze: str = "contact",
+           question: str | None = None, silence: bool = True, samples: int = 4) -> TimedEvents:
+    """A scripted answer: speech, ``samples`` emotion+gaze samples, optional question, silence."""
+    ev: TimedEvents = [(0.2, SpeechStarted())]
+    for i in range(samples):
+        t = 0.3 + i * (duration - 0.6) / max(1, samples)
+        ev += [(t, EmotionSample(emotion=emotion)), (t, GazeSample(direction=gaze))]
+    if question is not None:
+        ev.append((duration * 0.6, QuestionDetected(text=question)))
+    ev.append((duration - 0.3, SpeechEnded(duration=duration - 0.5)))
+    if silence:
+        ev.append((duration, SilenceDetected(duration=1.0)))
+    return ev
+
+
+class ScriptedRobot(RobotBackend):
+    """A robot double that plays scripted user answers after each question."""
+
+    name = "scripted"
+
+    def __init__(self, answers: Sequence[TimedEvents] | Callable[[int, str], TimedEvents] = ()) -> None:
+        super().__init__()
+        self._answers = answers
+        self.said: list[tuple[float, str, bool]] = []
+        self.gestures: list[str] = []
+        self.adaptive: list[str] = []
+        self.questions = 0
+        self._tasks: list[asyncio.Task[None]] = []
+
+    def _next_answer(self, text: str) -> TimedEvents:
+        i = self.questions
+        if callable(self._answers):
+            return self._answers(i, text)
+        if i < len(self._answers):
+            return list(self._answers[i])
+        return answer()
+
+    async def say(self, text: str, *, question: bool = False) -> float:
+        assert self.bus is not None and self.clock is not None
+        duration = SECONDS_PER_WORD * max(1, len(text.split()))
+        self.said.append((self.clock.now(), text, question))
+        await self.bus.publish(RobotSpeechStarted(text=text, duration=duration, question=question))
+        await self.clock.sleep(duration)
+        await self.bus.publish(RobotSpeechFinished(text=text))
+        if question:
+            events = self._next_answer(text)
+            self.questions += 1
+            self._tasks.append(asyncio.get_running_loop().create_task(self._play(events)))
+        return duration
+
+    async def _play(self, events: TimedEvents) -> None:
+        assert self.bus is not None and self.clock is not None
+        t0 = self.clock.now()
+        for t, ev in sorted(events, key=lambda x: x[0]):
+            await self.clock.sleep(t0 + t - self.clock.now())
+            await self.bus.publish(ev)
+
+    async def gesture(self, name: str) -> None:
+        self.gestures.append(name)
+
+    async def apply_adaptive(self, action: str) -> ExpressiveState:
+        self.adaptive.append(action)
+        return await super().apply_adaptive(action)
+
+    def judge(self, before: RoundObservation, robot_before: ExpressiveState, action: str,
+              after: RoundObservation) -> str | None:
+        return "good" if after.emotions.get("happy", 0) > before.emotions.get("happy", 0) else "neutral"
+
+    async def shutdown(self) -> None:
+        for t in self._tasks:
+            t.cancel()
+        await asyncio.gather(*self._tasks, return_exceptions=True)
+
+
+class RecordingDecision(DecisionModule):
+    """Cycles through ``actions`` and records every context and feedback it gets."""
+
+    name = "recording"
+
+    def __init__(self, actions: Sequence[str] = ("louder",), fail: bool = False) -> None:
+        self.actions = tuple(actions)
+        self.fail = fail
+        self.contexts: list[DecisionContext] = []
+        self.feedbacks: list[Feedback] = []
+
+    async def decide(self, context: DecisionContext) -> Decision:
+        self.contexts.append(context)
+        if self.fail:
+            raise RuntimeError("model exploded")
+        return Decision(action=self.actions[(len(self.contexts) - 1) % len(self.actions)], reason="test")
+
+    async def feedback(self, feedback: Feedback) -> None:
+        self.feedbacks.append(feedback)
