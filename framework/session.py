@@ -15,8 +15,9 @@
   event log (``log``).
 
 Each talk draws the robot's gaze strategy from human / stare / random with a seeded RNG (the
-paper's Algorithm 2) unless ``gaze_strategy`` fixes it (a ``gaze_strategy`` step in the script
-still changes it while the talk runs), resets the robot's expressive state, runs the script's
+paper's Algorithm 2) unless ``gaze_strategy`` fixes it or the script's main flow sets one with a
+literal ``gaze_strategy`` step (a later ``gaze_strategy`` step still changes it while the talk
+runs), resets the robot's expressive state, runs the script's
 planner, and then calls ``decision.end_talk(talk)``, where learning modules adapt.
 
 Same seed, same script, virtual clock -> byte-identical event logs.
@@ -201,13 +202,23 @@ def make_decision_module(name: str, *, seed: int = 0, bus: EventBus | None = Non
 
 def make_user(persona: str, individual: int | None, seed: int) -> SimulatedUser:
     """The simulated person of a run (the simulator's ``create_user``)."""
-    try:
-        from simulator.users import create_user
-    except ModuleNotFoundError as exc:  # the simulator engineer's module has not landed yet
-        if exc.name != "simulator.users":
-            raise
-        from simulator.simple_user import create_user
+    from simulator.users import create_user
+
     return create_user(persona, individual, seed)
+
+
+def script_gaze_strategy(script: Any) -> str | None:
+    """The gaze strategy the script's main flow sets with a literal ``gaze_strategy`` step, if any."""
+    from framework.script import DoStep, walk_steps
+
+    for step in walk_steps(list(getattr(script, "steps", []))):
+        if isinstance(step, DoStep) and step.action == "gaze_strategy":
+            value = step.params.get("strategy")
+            literal = value if isinstance(value, str) else getattr(value, "source", None)
+            if getattr(value, "parts", (literal,)) == (literal,) and literal in GAZE_STRATEGIES:
+                return str(literal)
+            return None
+    return None
 
 
 def person_id(persona: str, individual: int | None) -> str:
@@ -226,6 +237,7 @@ class Session:
         self.transcript: Any = None
         self.clock: Clock | None = None
         self._talks_task: asyncio.Task[None] | None = None
+        self._planner: Any = None
 
     def prepare(self) -> Any:
         """Load plugins and the script (raises ValidationError / ConfigError before anything runs)."""
@@ -263,7 +275,10 @@ class Session:
         for sig in (signal.SIGINT, signal.SIGTERM):
             with contextlib.suppress(Exception):
                 loop.remove_signal_handler(sig)  # a second Ctrl-C interrupts hard
-        if self._talks_task is not None:
+        planner = self._planner
+        if planner is not None and planner.result is None:
+            planner.stop()  # the talk ends as 'cancelled', with its rounds so far
+        elif self._talks_task is not None:
             self._talks_task.cancel()
 
     async def _main(self, script: Any, clock: Clock) -> None:
@@ -332,13 +347,23 @@ class Session:
 
         cfg = self.config
         rng = random.Random(f"gaze-strategy:{cfg.seed}")
+        fixed = cfg.gaze_strategy or script_gaze_strategy(script)
         for talk in range(cfg.talks):
-            strategy = cfg.gaze_strategy or rng.choice(GAZE_STRATEGIES)
+            drawn = rng.choice(GAZE_STRATEGIES)  # drawn every talk, so a fixed one keeps the sequence
+            strategy = fixed or drawn
             self.gaze_strategies.append(strategy)
             await robot.start_talk(talk, strategy)
-            planner = Planner(script, bus=bus, clock=clock, robot=robot, decision=decision, talk=talk,
-                              variables=dict(cfg.variables), reward=cfg.reward, person=person)
-            result = await planner.run()
+            planner = self._planner = Planner(script, bus=bus, clock=clock, robot=robot, decision=decision,
+                                              talk=talk, variables=dict(cfg.variables), reward=cfg.reward,
+                                              person=person)
+            try:
+                result = await planner.run()
+            except asyncio.CancelledError:
+                if planner.result is not None:
+                    self.results.append(planner.result)
+                raise
+            finally:
+                self._planner = None
             self.results.append(result)
             if self.interrupted or result.status != "completed":
                 break

@@ -304,14 +304,15 @@ class Transcript:
         """A table per talk: status, rounds, decisions, reward (sum, mean) and labels."""
         if not self.talks:
             return
-        table = Table(title="session summary", title_justify="left", show_edge=False)
-        numeric = ("rounds", "decisions", "reward sum", "reward mean")
-        for col in ("talk", "activity", "status", *numeric, "labels"):
+        names = sorted({s.name for s in self.talks.values() if s.name})
+        table = Table(title=f"session summary: {', '.join(names)}", title_justify="left", show_edge=False)
+        numeric = ("rounds", "decisions", "reward Σ", "mean")
+        for col in ("talk", "status", *numeric, "labels"):
             table.add_column(col, justify="right" if col in numeric else "left")
         for s in sorted(self.talks.values(), key=lambda s: s.talk):
             total = sum(s.rewards)
             mean = total / len(s.rewards) if s.rewards else 0.0
-            labels = ", ".join(f"{k} {v}" for k, v in sorted(s.labels.items())) or "-"
-            table.add_row(str(s.talk + 1), s.name, s.status, str(s.rounds), str(s.decisions),
-                          f"{total:+.3f}", f"{mean:+.3f}", labels)
+            labels = " ".join(f"{k}:{v}" for k, v in sorted(s.labels.items())) or "-"
+            table.add_row(str(s.talk + 1), s.status, str(s.rounds), str(s.decisions),
+                          f"{total:+.2f}", f"{mean:+.3f}", labels)
         self.console.print(table)
