@@ -66,7 +66,7 @@ def _fmt_state_value(v: Any) -> str:
 
 
 def _shares(d: dict[str, float], top: int) -> str:
-    items = sorted(((k, v) for k, v in d.items() if v > 0), key=lambda kv: -kv[1])[:top]
+    items = sorted(((k, v) for k, v in d.items() if v > 0), key=lambda kv: (-kv[1], kv[0]))[:top]
     return ", ".join(f"{k} {v:.0%}" for k, v in items) or "-"
 
 
@@ -233,7 +233,9 @@ class Transcript:
 
     def _state_changed(self, m: Message) -> None:
         ev: RobotStateChanged = m.event  # type: ignore[assignment]
-        old, new = self._state, dict(ev.state)
+        old = self._state
+        new = {k: ev.state[k] for k in _STATE_LABELS if k in ev.state}  # canonical order, as in a log
+        new.update((k, v) for k, v in ev.state.items() if k not in new)
         self._state = new
         cause = ev.cause
         if cause == "setup":
