@@ -82,7 +82,8 @@ def test_the_log_is_complete_and_ordered(interview_log: Path) -> None:
 def test_same_seed_same_bytes_other_seed_other_bytes(tmp_path: Path, interview_log: Path) -> None:
     again, other = tmp_path / "again.jsonl", tmp_path / "other.jsonl"
     for seed, path in (("3", again), ("4", other)):
-        assert main(["run", str(INTERVIEW), "--decision", "random", "--seed", seed, "--log", str(path), "-q"]) == 0
+        args = ["run", str(INTERVIEW), "--decision", "random", "--seed", seed, "--log", str(path), "-q"]
+        assert main(args) == 0
     assert again.read_bytes() == interview_log.read_bytes()
     assert other.read_bytes() != interview_log.read_bytes()
 
