@@ -35,7 +35,7 @@ from framework.errors import RuleError
 from framework.features import RoundObservation
 from framework.robot import ExpressiveState
 from simulator.expert_system.compiler import STAGE_KIND, compile_rules
-from simulator.expert_system.facts import sample_fields, share_facts
+from simulator.expert_system.facts import BASE_FACTS, sample_fields, share_facts
 from simulator.expert_system.language import Rule, RuleFile, load_rules
 
 RULES_DIR = Path(__file__).resolve().parent.parent / "rules"
@@ -88,8 +88,40 @@ class RuleEngine:
         self._host = _SyncHost()
         self._host.register_rulesets({ruleset_name: definition})
         self._ruleset = self._host.get_ruleset(ruleset_name)
-        used = {k for r in rules.rules for p in r.patterns for k in p.kinds}
-        self._uses = used
+        self._uses = {k for r in rules.rules for p in r.patterns for k in p.kinds}
+        self._sample_fields = sorted({t.field for r in rules.rules for p in r.patterns if "sample" in p.kinds
+                                      for t in p.tests})
+        self._values = self._referenced_values(rules)
+        # per level: for each rule, the derived-fact alternatives every positive pattern needs
+        self._needs: dict[int, list[list[frozenset[str]]]] = {}
+        for r in rules.rules:
+            needs = [frozenset(p.kinds) for p in r.patterns if not p.negated and p.kinds[0] not in BASE_FACTS]
+            self._needs.setdefault(r.priority, []).append(needs)
+
+    @staticmethod
+    def _referenced_values(rules: RuleFile) -> dict[str, frozenset[str] | None]:
+        """Per base kind with a ``value`` field: the values rules test (None: any value matters)."""
+        out: dict[str, set[str] | None] = {}
+        for r in rules.rules:
+            for p in r.patterns:
+                kind = p.kinds[0]
+                if kind == "sample" or kind not in BASE_FACTS:
+                    continue
+                tests = [t for t in p.tests if t.field == "value" and t.op == "=="]
+                if not tests:
+                    out[kind] = None
+                elif out.get(kind, set()) is not None:
+                    cur = out.setdefault(kind, set())
+                    assert cur is not None
+                    cur.update(str(v) for v in tests[0].values)
+        return {k: (None if v is None else frozenset(v)) for k, v in out.items()}
+
+    def _level_possible(self, level: int, derived: set[str]) -> bool:
+        """Whether some rule of ``level`` has all the derived facts its positive patterns need."""
+        for needs in self._needs.get(level, ()):
+            if all(alts & derived for alts in needs):
+                return True
+        return False
 
     @classmethod
     def from_file(cls, path: str | Path, name: str | None = None) -> RuleEngine:
@@ -150,11 +182,22 @@ class RuleEngine:
         self._errors.clear()
         rs = self._ruleset
         try:
-            self._assert({"sid": _SID, "kind": "sample", **sample})
+            fact = {"sid": _SID, "kind": "sample"}
+            for name in self._sample_fields:
+                fact[name] = sample[name]
+            self._assert(fact)
+            values = self._values
             for f in extra:
-                if f["kind"] in self._uses:
-                    self._assert({"sid": _SID, **f})
+                kind = f["kind"]
+                if kind in values:
+                    allowed = values[kind]
+                    if allowed is None or f.get("value") in allowed:
+                        self._assert({"sid": _SID, **f})
+            derived: set[str] = set()
             for level in self.levels:
+                derived.update(r.target for r in self._fired if r.conclusion == "emit")
+                if not self._level_possible(level, derived):
+                    continue
                 self._assert({"sid": _SID, "kind": STAGE_KIND, "level": level})
                 if self._errors:
                     rule, exc = self._errors[0]
