@@ -52,8 +52,10 @@ def outlier_mask(X: np.ndarray, method: str, *, contamination: float = 0.01,
         pred = det.fit_predict(X)
     else:
         Xs = StandardScaler().fit_transform(X)
-        det = OneClassSVM(nu=contamination, gamma="scale")
-        pred = det.fit_predict(Xs)
+        det = OneClassSVM(nu=contamination, gamma="scale").fit(Xs)
+        # nu only bounds the outlier share; flag exactly the lowest-scoring `contamination`
+        score = det.decision_function(Xs)
+        return np.asarray(score > np.quantile(score, contamination))
     return np.asarray(pred) == 1
 
 

@@ -174,7 +174,8 @@ class LightGBMModel(UserModel):
     """LightGBM (subsample 1.0, 500 estimators, learning rate 0.4, num_leaves 80).
 
     Deterministic for a given ``seed`` and ``n_jobs`` (``deterministic=True``,
-    ``force_row_wise=True``). Always trained as a 3-class model, so a class absent from the
+    ``force_col_wise=True``). ``n_jobs`` defaults to 1: on a busy 2-core machine OpenMP's
+    threads made training ten times slower (``n_jobs=0`` uses every core). Always trained as a 3-class model, so a class absent from the
     training data still has its column.
     """
 
@@ -184,7 +185,7 @@ class LightGBMModel(UserModel):
     SMALL_BATCH: ClassVar[int] = 512
 
     def __init__(self, n_estimators: int = 500, learning_rate: float = 0.4, num_leaves: int = 80,
-                 subsample: float = 1.0, min_child_samples: int = 20, n_jobs: int = 0,
+                 subsample: float = 1.0, min_child_samples: int = 20, n_jobs: int = 1,
                  seed: int = 0) -> None:
         self.n_estimators = n_estimators
         self.learning_rate = learning_rate
@@ -201,7 +202,7 @@ class LightGBMModel(UserModel):
             "learning_rate": self.learning_rate, "num_leaves": self.num_leaves,
             "bagging_fraction": self.subsample, "bagging_freq": 1 if self.subsample < 1.0 else 0,
             "min_data_in_leaf": self.min_child_samples, "num_threads": self.n_jobs,
-            "seed": self.seed, "deterministic": True, "force_row_wise": True, "verbose": -1,
+            "seed": self.seed, "deterministic": True, "force_col_wise": True, "verbose": -1,
         }
 
     def _fit(self, X: np.ndarray, y: np.ndarray, sample_weight: np.ndarray | None) -> None:
