@@ -1,0 +1,165 @@
+"""``hri serve decision``: run the adaptive decision module as a service on an MQTT broker.
+
+Robots connect with ``hri run SCRIPT --broker URL --decision remote``. The service prints one
+``ready`` line when it is subscribed, logs new clients, and on SIGINT/SIGTERM stops cleanly and
+prints its counters as one JSON line (also written to ``--stats FILE``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import json
+import signal
+import sys
+from pathlib import Path
+from typing import Any
+
+from framework.errors import ConfigError
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "serve",
+        help="run a service (the decision module) on an MQTT broker",
+        description="Run a part of the platform as a service on an MQTT broker.",
+    )
+    sub = p.add_subparsers(dest="service", metavar="SERVICE")
+    d = sub.add_parser(
+        "decision",
+        help="the adaptive decision module as a service",
+        description="Answer decision requests from robots (hri run --decision remote) over "
+        "MQTT. Each robot (client id) gets its own decision module and user-model "
+        "state; retried requests are answered once and never applied twice.",
+    )
+    d.add_argument(
+        "--broker",
+        required=True,
+        metavar="URL",
+        help="mqtt://[user[:password]@]host[:port] or mqtts://... (TLS)",
+    )
+    d.add_argument(
+        "--model",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="user model file (hri train); required by the mpc module",
+    )
+    d.add_argument("--horizon", type=int, default=1, metavar="H", help="MPC prediction horizon (default 1)")
+    d.add_argument(
+        "--module",
+        default="mpc",
+        metavar="NAME",
+        help="decision module to serve (default mpc; random and fixed need no model)",
+    )
+    d.add_argument("--adapt", action="store_true", help="let each client's module adapt between talks")
+    d.add_argument("--seed", type=int, default=0, help="seed of the modules' random choices (default 0)")
+    d.add_argument(
+        "--option",
+        action="append",
+        default=[],
+        metavar="K=V",
+        help="extra keyword option for the module (V parsed as JSON when it can be; repeatable)",
+    )
+    d.add_argument("--prefix", default="hri", help="MQTT topic prefix (default hri)")
+    d.add_argument("--client-id", default=None, help="MQTT client id (default: unique per process)")
+    d.add_argument("--ca-file", default=None, help="CA certificate for mqtts:// brokers")
+    d.add_argument("--cert-file", default=None, help="client certificate for mqtts://")
+    d.add_argument("--key-file", default=None, help="client key for mqtts://")
+    d.add_argument("--insecure", action="store_true", help="mqtts:// without host name verification")
+    d.add_argument(
+        "--cache-size",
+        type=int,
+        default=4096,
+        metavar="N",
+        help="replies remembered for answering retries (default 4096)",
+    )
+    d.add_argument(
+        "--stats", type=Path, default=None, metavar="FILE", help="write the counters as JSON on exit"
+    )
+    d.set_defaults(func=serve_decision)
+    p.set_defaults(func=_need_service, _parser=p)
+
+
+def _need_service(args: argparse.Namespace) -> int:
+    args._parser.print_help(sys.stderr)
+    return 2
+
+
+def _options(items: list[str]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, raw = item.partition("=")
+        if not sep or not key.strip().isidentifier():
+            raise ConfigError(f"--option {item!r}: expected NAME=VALUE")
+        try:
+            out[key.strip()] = json.loads(raw)
+        except json.JSONDecodeError:
+            out[key.strip()] = raw
+    return out
+
+
+def serve_decision(args: argparse.Namespace) -> int:
+    from framework.bus import EventBus
+    from framework.clock import WallClock
+    from framework.decision_service import DecisionService
+    from framework.mqtt_transport import MqttTransport
+
+    options = _options(args.option)
+    if args.adapt:
+        options["adapt"] = True
+    if args.module == "mpc" and args.model is None:
+        raise ConfigError(
+            "hri serve decision: the mpc module needs --model FILE (train one with 'hri train')"
+        )
+    transport = MqttTransport(
+        args.broker,
+        prefix=args.prefix,
+        client_id=args.client_id,
+        ca_file=args.ca_file,
+        cert_file=args.cert_file,
+        key_file=args.key_file,
+        insecure=True if args.insecure else None,
+        forward_topics=("decision/#", "planner/log"),
+    )
+    clock = WallClock()
+    summary: dict[str, Any] = {}
+
+    async def main() -> None:
+        bus = EventBus(clock, transport, origin=transport.client_id)
+        service = DecisionService(
+            bus,
+            module=args.module,
+            model=args.model,
+            horizon=args.horizon,
+            seed=args.seed,
+            options=options,
+            cache_size=args.cache_size,
+        )
+        stop = asyncio.Event()
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            with contextlib.suppress(NotImplementedError, RuntimeError, ValueError):
+                loop.add_signal_handler(sig, stop.set)
+        await service.start()  # loads the model before we connect: a bad file fails fast
+        await bus.start()
+        try:
+            print(
+                f"decision service ready on {transport.url} (prefix {args.prefix!r}, module {args.module}"
+                f"{', model ' + str(args.model) if args.model else ''}, horizon {args.horizon})",
+                flush=True,
+            )
+            await stop.wait()
+        finally:
+            await service.stop()
+            summary.update(service.summary())
+            summary["transport"] = transport.stats()
+            await bus.stop()
+
+    clock.run(main())
+    line = json.dumps(summary, sort_keys=True)
+    print(line, flush=True)
+    if args.stats is not None:
+        args.stats.write_text(line + "\n")
+    return 0
