@@ -268,3 +268,38 @@ def candidate_matrix(state: Sequence[float] | np.ndarray,
 
 #: The columns a user model takes as input (state + action).
 MODEL_INPUT_NAMES: tuple[str, ...] = STATE_NAMES + ("action",)
+
+
+def split_sample(vec: Sequence[float] | np.ndarray) -> tuple[RoundObservation, ExpressiveState, str, RoundObservation]:
+    """Invert :func:`sample_vector`: ``(before, robot_before, action, after)`` from 51 columns.
+
+    The 'after' observation has only its emotion and gaze shares (the other after-columns are
+    not part of a sample); used to explain a dataset row.
+    """
+    v = np.asarray(vec, dtype=np.float64).reshape(-1)
+    if v.shape[0] != N_FEATURES:
+        raise ValueError(f"a sample has {N_FEATURES} columns, got {v.shape[0]}")
+    col = {n: float(x) for n, x in zip(FEATURE_NAMES, v, strict=True)}
+
+    def onehot(prefix: str, values: Sequence[str]) -> str:
+        return max(values, key=lambda x: col[f"{prefix}{x}"])
+
+    robot = ExpressiveState(
+        volume=onehot("robot_state_volume_", LEVELS), speech_rate=onehot("robot_state_speech_rate_", LEVELS),
+        pitch=onehot("robot_state_pitch_", LEVELS), gesture_style=onehot("robot_state_gesture_", GESTURE_STYLES),
+        movements=col["robot_state_movements_on"] >= 0.5, gaze=col["robot_state_gaze_on"] >= 0.5,
+        gaze_strategy=onehot("robot_gaze_strategy_", GAZE_STRATEGIES))
+    before = RoundObservation(
+        time_from_last_question=col["time_from_last_question"],
+        number_of_question_asked=int(round(col["number_of_question_asked"])),
+        time_from_last_event=col["time_from_last_event"], silence_detected=int(round(col["silence_detected"])),
+        user_speech_time=col["user_speech_time"],
+        emotions={e: col[f"emotion_{e}"] for e in EMOTIONS if col[f"emotion_{e}"] > 0},
+        gaze={g: col[f"gaze_looking_on_{g}"] for g in GAZE_DIRECTIONS if col[f"gaze_looking_on_{g}"] > 0},
+        triggered={e: int(round(col[f"triggered_events_{e}"])) for e in TRIGGERED_EVENTS})
+    after = RoundObservation(
+        emotions={e: col[f"after_emotion_{e}"] for e in EMOTIONS if col[f"after_emotion_{e}"] > 0},
+        gaze={g: col[f"after_gaze_looking_on_{g}"] for g in GAZE_DIRECTIONS
+              if col[f"after_gaze_looking_on_{g}"] > 0})
+    action = ADAPTIVE_ACTIONS[int(round(col["action"]))]
+    return before, robot, action, after

@@ -300,3 +300,43 @@ class _progress:
     def __exit__(self, *exc: object) -> None:
         if self._p is not None:
             self._p.stop()
+
+
+@dataclass
+class SimulationTrace:
+    """One re-run simulation of a dataset, with the generator's latent truth per round."""
+
+    user: Any
+    strategy: str
+    samples: list[Any]
+    truths: list[Any]
+
+
+def replay_simulation(sim: int, *, persona: str = "talkative", seed: int = 0, individual: int | None = None,
+                      policy_factory: PolicyFactory | str | None = None,
+                      rules: str | Path | None = None) -> SimulationTrace:
+    """Re-run simulation ``sim`` of ``generate_dataset(..., seed=seed)`` exactly (for explanations)."""
+    from simulator.user import SimulatedUser
+
+    user = create_user(persona, individual, derive_seed("user", seed, sim), rules=rules)
+    strategy = random.Random(derive_seed("strategy", seed, sim)).choice(GAZE_STRATEGIES)
+    policy = _policy_for(policy_factory, derive_seed("policy", seed, sim))
+    truths: list[Any] = []
+
+    class _Recorder(SimulatedUser):
+        persona = user.persona
+        individual = user.individual
+
+        def start_talk(self, talk: int, gaze_strategy: str) -> None:
+            user.start_talk(talk, gaze_strategy)
+
+        def answer(self, prompt: str, robot: Any, action: str | None) -> Any:
+            events = user.answer(prompt, robot, action)
+            truths.append(user.last_truth)
+            return events
+
+        def judge(self, before: Any, robot_before: Any, action: str, after: Any) -> str:
+            return user.judge(before, robot_before, action, after)
+
+    samples = simulate_talk(_Recorder(), policy, rounds=ROUNDS, gaze_strategy=strategy, talk=0)
+    return SimulationTrace(user=user, strategy=strategy, samples=samples, truths=truths)

@@ -1,0 +1,94 @@
+"""``hri generate``: the paper's Algorithm 2 - simulate talks and write a labelled dataset.
+
+Example (the paper's 36,000-sample base dataset)::
+
+    hri generate --sims 3000 --persona talkative --out data/base.csv --seed 0
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+from typing import Any
+
+from rich.console import Console
+
+from framework.errors import ConfigError
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "generate", help="simulate talks and write a labelled dataset (Algorithm 2)",
+        description="Run N simulated talks of 12 rounds with a simulated user of a persona (a random "
+                    "robot gaze strategy per talk, a random action policy by default) and write the "
+                    "samples (51 features, label, meta_* columns) as CSV. The same seed gives the same "
+                    "bytes whatever the number of workers; an interrupted run resumes when re-run with "
+                    "the same arguments.")
+    p.add_argument("--sims", type=int, required=True, metavar="N", help="simulations (12 samples each)")
+    p.add_argument("--persona", default="talkative", metavar="NAME",
+                   help="persona name (talkative, reserved, anxious) or a persona .yaml file")
+    p.add_argument("--out", type=Path, required=True, metavar="FILE", help="CSV file to write")
+    p.add_argument("--seed", type=int, default=0, help="seed of the whole run (default 0)")
+    p.add_argument("--workers", type=int, default=None, metavar="W", help="worker processes (default: all cores)")
+    p.add_argument("--individual", type=int, default=None, metavar="SEED",
+                   help="simulate one individual sampled from the persona (preferences deviate)")
+    p.add_argument("--policy", default="random", metavar="NAME",
+                   help="action policy: random (default) or a registered decision module (fixed, mpc, ...)")
+    p.add_argument("--policy-option", action="append", default=[], metavar="K=V",
+                   help="option for the decision module (repeatable; V parsed as JSON)")
+    p.add_argument("--rules", type=Path, default=None, metavar="FILE",
+                   help="rule file to use instead of the persona's (simulator/rules/<persona>.rules)")
+    p.add_argument("--fresh", action="store_true", help="discard an unfinished earlier run of --out")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def _options(items: list[str]) -> dict[str, Any]:
+    import json
+
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, raw = item.partition("=")
+        if not sep or not key.strip().isidentifier():
+            raise ConfigError(f"--policy-option {item!r}: expected NAME=VALUE")
+        try:
+            out[key.strip()] = json.loads(raw)
+        except json.JSONDecodeError:
+            out[key.strip()] = raw
+    return out
+
+
+def _load_builtin_modules() -> None:
+    """Import the project's decision-module packages that register themselves on import."""
+    import importlib
+
+    for name in ("framework.mpc", "framework.remote_decision"):
+        try:
+            importlib.import_module(name)
+        except ImportError:
+            pass
+
+
+def run(args: argparse.Namespace) -> int:
+    from framework.decision import DECISION_MODULES
+    from simulator.dataset_generation import ModulePolicyFactory, generate_dataset
+
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError("--workers must be at least 1")
+    policy: Any = None
+    if args.policy != "random" or args.policy_option:
+        _load_builtin_modules()
+        DECISION_MODULES.get(args.policy)  # ConfigError naming the known modules
+        policy = ModulePolicyFactory(args.policy, _options(args.policy_option))
+    console = Console(stderr=True)
+    t0 = time.perf_counter()
+    ds = generate_dataset(args.sims, persona=args.persona, seed=args.seed, policy_factory=policy,
+                          workers=args.workers, out=args.out, progress=not args.no_progress,
+                          individual=args.individual, rules=args.rules, fresh=args.fresh)
+    dt = time.perf_counter() - t0
+    counts = ds.label_counts()
+    shares = ", ".join(f"{k} {v / max(1, len(ds)):.1%}" for k, v in counts.items())
+    console.print(f"wrote {len(ds)} samples ({args.sims} simulations) to {args.out} in {dt:.1f} s "
+                  f"({len(ds) / max(dt, 1e-9):.0f} samples/s); labels: {shares}")
+    return 0
