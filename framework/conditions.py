@@ -187,9 +187,11 @@ def _check(node: ast.AST, depth: int, lead: int) -> None:
             for e in es:
                 _check(e, depth + 1, lead)
         case ast.Call(func=f, args=args, keywords=kws):
-            if not isinstance(f, ast.Name) or f.id not in FUNCTIONS:
-                name = f.id if isinstance(f, ast.Name) else ast.unparse(f)
-                raise ExpressionError(f"unknown function '{name}' (allowed: "
+            if not isinstance(f, ast.Name):
+                raise ExpressionError("only plain function calls are allowed (functions: "
+                                      f"{', '.join(sorted(FUNCTIONS))})", off)
+            if f.id not in FUNCTIONS:
+                raise ExpressionError(f"unknown function '{f.id}' (allowed: "
                                       f"{', '.join(sorted(FUNCTIONS))})", off)
             if kws:
                 raise ExpressionError("keyword arguments are not allowed", off)

@@ -135,6 +135,8 @@ class RoundRecord:
     end: float
     observation: RoundObservation
     timed_out: bool = False
+    #: What speech recognition heard (the texts of the round's ``SpeechEnded`` events).
+    answer: str = ""
 
 
 @dataclass
@@ -560,8 +562,9 @@ class Planner:
         finally:
             self._recorder = None
         obs = observe_round(list(rec.events), end - start)
+        heard = " ".join(ev.text for _, ev in rec.events if isinstance(ev, SpeechEnded) and ev.text)
         self.rounds.append(RoundRecord(round=rnd, prompt=text, start=start, end=end, observation=obs,
-                                       timed_out=timed_out))
+                                       timed_out=timed_out, answer=heard))
         self.round_no += 1
         self._last_obs = obs
         await self.bus.publish(RoundEnded(talk=self.talk, round=rnd, observation=obs.to_dict()))
@@ -634,10 +637,10 @@ class Planner:
             return self._perception()
         if name == "last_round":
             if not self.rounds:
-                return {"round": -1, "prompt": "", "timed_out": False, "duration": 0.0,
+                return {"round": -1, "prompt": "", "answer": "", "timed_out": False, "duration": 0.0,
                         "observation": RoundObservation().to_dict()}
             r = self.rounds[-1]
-            return {"round": r.round, "prompt": r.prompt, "timed_out": r.timed_out,
+            return {"round": r.round, "prompt": r.prompt, "answer": r.answer, "timed_out": r.timed_out,
                     "duration": r.end - r.start, "observation": r.observation.to_dict()}
         raise KeyError(name)  # pragma: no cover - BUILTIN_VARIABLES and this list agree
 

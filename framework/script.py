@@ -445,7 +445,7 @@ BUILTIN_VARIABLES: dict[str, str] = {
     "perception": "live perception of the current (or last) round: emotion.<e>, gaze.<g>, questions, "
                   "user_speech_time, silence_detected, face_lost, face_present, user_speaking, "
                   "last_emotion, last_gaze",
-    "last_round": "the last completed round: round, prompt, timed_out, duration, observation",
+    "last_round": "the last completed round: round, prompt, answer, timed_out, duration, observation",
     "decision": "the adaptive action chosen by the last decide step ('' before the first)",
 }
 #: Keys under ``perception`` (the validator checks ``perception.<key>`` paths against these).
@@ -455,6 +455,6 @@ PERCEPTION_KEYS: tuple[str, ...] = (
     "time_from_last_question",
 )
 #: Keys under ``last_round``.
-LAST_ROUND_KEYS: tuple[str, ...] = ("round", "prompt", "timed_out", "duration", "observation")
+LAST_ROUND_KEYS: tuple[str, ...] = ("round", "prompt", "answer", "timed_out", "duration", "observation")
 #: Keys under ``loop`` inside a loop body.
 LOOP_KEYS: tuple[str, ...] = ("index", "index0", "length", "first", "last")

@@ -1,0 +1,4 @@
+version: "2"
+name: wrong_version
+steps:
+  - say: "Hello"
