@@ -65,8 +65,10 @@ def test_pairwise_mannwhitney_against_scipy_and_holm() -> None:
     g = {"lgbm": rng.normal(3, 1, 50), "rf": rng.normal(2.8, 1, 50), "random": rng.normal(0, 1, 50)}
     res = stats.pairwise_mannwhitney(g)
     assert [(r.a, r.b) for r in res] == [("lgbm", "rf"), ("lgbm", "random"), ("rf", "random")]
-    raw = [sps.mannwhitneyu(g[a], g[b], alternative="two-sided").pvalue
-           for a, b in [("lgbm", "rf"), ("lgbm", "random"), ("rf", "random")]]
+    raw = [
+        sps.mannwhitneyu(g[a], g[b], alternative="two-sided").pvalue
+        for a, b in [("lgbm", "rf"), ("lgbm", "random"), ("rf", "random")]
+    ]
     np.testing.assert_allclose([r.pvalue for r in res], raw)
     np.testing.assert_allclose([r.p_holm for r in res], stats.holm(raw))
     for r in res:
@@ -132,7 +134,8 @@ def test_plateau_on_known_curves() -> None:
     assert p.final == pytest.approx(1.0) and p.threshold == pytest.approx(0.95)
     assert p.talks == 14
     # smoothing delays the plateau a little, never advances it
-    assert stats.plateau(curve, smoothing=3).talks >= 14
+    smoothed = stats.plateau(curve, smoothing=3).talks
+    assert smoothed is not None and smoothed >= 14
     # a flat curve has nothing to learn
     assert stats.plateau(np.full(20, 0.7)).talks == 1
     # a curve that falls at the very end never stays within the band: not reached

@@ -34,14 +34,28 @@ def _save(fig: plt.Figure, path: Path) -> Path:
     return path
 
 
-def box_plot(groups: Mapping[str, Sequence[float] | np.ndarray], path: Path, *, title: str, ylabel: str,
-             log: bool = False, highlight: Sequence[str] = ()) -> Path:
+def box_plot(
+    groups: Mapping[str, Sequence[float] | np.ndarray],
+    path: Path,
+    *,
+    title: str,
+    ylabel: str,
+    log: bool = False,
+    highlight: Sequence[str] = (),
+) -> Path:
     """Box plots of each group, in the mapping's order (highlighted groups filled darker)."""
     names = list(groups)
     data = [np.asarray(groups[n], dtype=float) for n in names]
     fig, ax = plt.subplots(figsize=(max(5.0, 1.0 + 0.9 * len(names)), 4.2))
-    bp = ax.boxplot(data, tick_labels=names, whis=1.5, patch_artist=True, showfliers=True,
-                    medianprops={"color": "black"}, flierprops={"markersize": 2, "alpha": 0.5})
+    bp = ax.boxplot(
+        data,
+        tick_labels=names,
+        whis=1.5,
+        patch_artist=True,
+        showfliers=True,
+        medianprops={"color": "black"},
+        flierprops={"markersize": 2, "alpha": 0.5},
+    )
     for name, box in zip(names, bp["boxes"], strict=True):
         box.set_facecolor("#4c72b0" if name in highlight else "#c6d4e8")
     ax.set_title(title)
@@ -52,9 +66,15 @@ def box_plot(groups: Mapping[str, Sequence[float] | np.ndarray], path: Path, *, 
     return _save(fig, path)
 
 
-def learning_curves(curves: Mapping[str, tuple[Sequence[float], Sequence[float], Sequence[float]]],
-                    path: Path, *, title: str, xlabel: str = "talk", ylabel: str = "mean reward per decision",
-                    plateaus: Mapping[str, int | None] | None = None) -> Path:
+def learning_curves(
+    curves: Mapping[str, tuple[Sequence[float], Sequence[float], Sequence[float]]],
+    path: Path,
+    *,
+    title: str,
+    xlabel: str = "talk",
+    ylabel: str = "mean reward per decision",
+    plateaus: Mapping[str, int | None] | None = None,
+) -> Path:
     """One line per method (mean) with a shaded band (low, high); talks are numbered from 1."""
     fig, ax = plt.subplots(figsize=(7.5, 4.5))
     for i, (name, (mean, low, high)) in enumerate(curves.items()):
@@ -62,8 +82,9 @@ def learning_curves(curves: Mapping[str, tuple[Sequence[float], Sequence[float],
         x = np.arange(1, m.size + 1)
         color = f"C{i}"
         ax.plot(x, m, color=color, label=name, lw=1.6)
-        ax.fill_between(x, np.asarray(low, dtype=float), np.asarray(high, dtype=float), color=color,
-                        alpha=0.18)
+        ax.fill_between(
+            x, np.asarray(low, dtype=float), np.asarray(high, dtype=float), color=color, alpha=0.18
+        )
         t = (plateaus or {}).get(name)
         if t is not None:
             ax.axvline(t, color=color, ls=":", lw=1)
@@ -97,9 +118,17 @@ def grouped_bars(values: Mapping[str, Mapping[str, float]], path: Path, *, title
     return _save(fig, path)
 
 
-def horizon_plot(horizons: Sequence[int], reward_mean: Sequence[float], reward_low: Sequence[float],
-                 reward_high: Sequence[float], time_median_ms: Sequence[float], time_p99_ms: Sequence[float],
-                 path: Path, *, title: str) -> Path:
+def horizon_plot(
+    horizons: Sequence[int],
+    reward_mean: Sequence[float],
+    reward_low: Sequence[float],
+    reward_high: Sequence[float],
+    time_median_ms: Sequence[float],
+    time_p99_ms: Sequence[float],
+    path: Path,
+    *,
+    title: str,
+) -> Path:
     """Two panels: reward per experiment (mean with CI) and decision time (median, p99) per horizon."""
     h = np.asarray(horizons)
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(9.0, 3.8))

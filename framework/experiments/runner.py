@@ -109,14 +109,19 @@ class PartCache:
             try:
                 existing = json.loads(self.manifest_path.read_text(encoding="utf-8"))
             except (OSError, ValueError) as exc:
-                raise ConfigError(f"{self.manifest_path}: unreadable cache manifest ({exc}); "
-                                  "delete the folder to recompute") from None
+                raise ConfigError(
+                    f"{self.manifest_path}: unreadable cache manifest ({exc}); delete the folder to recompute"
+                ) from None
             if existing.get("params") != self.params:
-                raise ConfigError(f"{self.manifest_path}: parameters differ from the folder's hash; "
-                                  "delete the folder to recompute")
+                raise ConfigError(
+                    f"{self.manifest_path}: parameters differ from the folder's hash; "
+                    "delete the folder to recompute"
+                )
             return
-        write_json_atomic(self.manifest_path, {"part": self.part, "hash": self.hash,
-                                               "params": self.params, "created": time.time()})
+        write_json_atomic(
+            self.manifest_path,
+            {"part": self.part, "hash": self.hash, "params": self.params, "created": time.time()},
+        )
 
     def _path(self, key: str) -> Path:
         if not key or "/" in key or key.startswith(".") or key == "manifest":
@@ -163,8 +168,15 @@ class PartStats:
 class Runner(AbstractContextManager["Runner"]):
     """Runs parts of an experiment; use as a context manager (it owns the Dask client)."""
 
-    def __init__(self, out: Path | str, *, backend: str = "loky", scheduler: str | None = None,
-                 jobs: int | None = None, progress: bool = True) -> None:
+    def __init__(
+        self,
+        out: Path | str,
+        *,
+        backend: str = "loky",
+        scheduler: str | None = None,
+        jobs: int | None = None,
+        progress: bool = True,
+    ) -> None:
         if backend not in BACKENDS:
             raise ConfigError(f"unknown backend {backend!r} (known: {', '.join(BACKENDS)})")
         if scheduler and backend != "dask":
@@ -187,22 +199,27 @@ class Runner(AbstractContextManager["Runner"]):
             self._connect_dask()
         return self
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
         self._stack.close()
 
     def _connect_dask(self) -> None:
         try:
             from dask.distributed import Client, LocalCluster
         except ImportError as e:  # pragma: no cover - dask is a test dependency here
-            raise ConfigError("--backend dask needs dask[distributed] "
-                              "(pip install 'dask[distributed]')") from e
+            raise ConfigError(
+                "--backend dask needs dask[distributed] (pip install 'dask[distributed]')"
+            ) from e
         try:
             if self.scheduler:
                 self._client = self._stack.enter_context(Client(self.scheduler, timeout=20))
             else:
-                cluster = self._stack.enter_context(LocalCluster(n_workers=self.jobs, threads_per_worker=1,
-                                                                 processes=True, dashboard_address=None))
+                cluster = self._stack.enter_context(
+                    LocalCluster(
+                        n_workers=self.jobs, threads_per_worker=1, processes=True, dashboard_address=None
+                    )
+                )
                 self._client = self._stack.enter_context(Client(cluster))
         except OSError as e:
             raise ConfigError(f"cannot reach the Dask scheduler {self.scheduler!r}: {e}") from None
@@ -224,8 +241,15 @@ class Runner(AbstractContextManager["Runner"]):
                 yield
 
     # ------------------------------------------------------------------ work
-    def run(self, part: str, params: Mapping[str, Any], units: Sequence[Unit], *,
-            jobs: int | None = None, label: str | None = None) -> dict[str, dict[str, Any]]:
+    def run(
+        self,
+        part: str,
+        params: Mapping[str, Any],
+        units: Sequence[Unit],
+        *,
+        jobs: int | None = None,
+        label: str | None = None,
+    ) -> dict[str, dict[str, Any]]:
         """Results of every unit (cached or computed now), keyed and ordered like ``units``.
 
         ``jobs`` overrides the runner's parallelism for this part (timing runs use 1 so that
@@ -263,8 +287,9 @@ class Runner(AbstractContextManager["Runner"]):
                 else:
                     with self._parallel_config():
                         par = joblib.Parallel(n_jobs=n_jobs, return_as="generator_unordered")
-                        for key, result, elapsed in par(joblib.delayed(_call)(u.key, u.fn, u.kwargs)
-                                                        for u in todo):
+                        for key, result, elapsed in par(
+                            joblib.delayed(_call)(u.key, u.fn, u.kwargs) for u in todo
+                        ):
                             cache.put(key, result, elapsed)
                             results[key] = result
                             st.computed += 1
@@ -291,7 +316,13 @@ class Runner(AbstractContextManager["Runner"]):
             TimeRemainingColumn,
         )
 
-        with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                      TimeElapsedColumn(), TimeRemainingColumn(), transient=False) as prog:
+        with Progress(
+            TextColumn("[bold]{task.description}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeElapsedColumn(),
+            TimeRemainingColumn(),
+            transient=False,
+        ) as prog:
             task = prog.add_task(label, total=total, completed=done)
             yield lambda: prog.advance(task)

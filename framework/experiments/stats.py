@@ -31,8 +31,7 @@ import numpy as np
 from scipy import stats as sps
 
 #: Cliff's delta magnitude thresholds (Romano et al., 2006).
-CLIFF_THRESHOLDS: tuple[tuple[float, str], ...] = ((0.147, "negligible"), (0.33, "small"),
-                                                   (0.474, "medium"))
+CLIFF_THRESHOLDS: tuple[tuple[float, str], ...] = ((0.147, "negligible"), (0.33, "small"), (0.474, "medium"))
 
 
 def _array(x: Sequence[float] | np.ndarray) -> np.ndarray:
@@ -73,9 +72,18 @@ def describe(x: Sequence[float] | np.ndarray) -> Summary:
     q1, med, q3, p99 = np.percentile(a, [25, 50, 75, 99])
     iqr = q3 - q1
     out = np.mean((a < q1 - 1.5 * iqr) | (a > q3 + 1.5 * iqr))
-    return Summary(n=int(a.size), mean=float(a.mean()), std=float(a.std(ddof=1)) if a.size > 1 else 0.0,
-                   median=float(med), q1=float(q1), q3=float(q3), p99=float(p99),
-                   minimum=float(a.min()), maximum=float(a.max()), outlier_share=float(out))
+    return Summary(
+        n=int(a.size),
+        mean=float(a.mean()),
+        std=float(a.std(ddof=1)) if a.size > 1 else 0.0,
+        median=float(med),
+        q1=float(q1),
+        q3=float(q3),
+        p99=float(p99),
+        minimum=float(a.min()),
+        maximum=float(a.max()),
+        outlier_share=float(out),
+    )
 
 
 # --------------------------------------------------------------------------- tests
@@ -157,8 +165,9 @@ class PairwiseResult:
         return asdict(self)
 
 
-def pairwise_mannwhitney(groups: Mapping[str, Sequence[float] | np.ndarray], *,
-                         alpha: float = 0.05) -> list[PairwiseResult]:
+def pairwise_mannwhitney(
+    groups: Mapping[str, Sequence[float] | np.ndarray], *, alpha: float = 0.05
+) -> list[PairwiseResult]:
     """Two-sided Mann-Whitney U for every pair (in the mapping's order), Holm-corrected."""
     names = list(groups)
     arrays = {k: _array(v) for k, v in groups.items()}
@@ -176,11 +185,23 @@ def pairwise_mannwhitney(groups: Mapping[str, Sequence[float] | np.ndarray], *,
     for (a, b, u, p), ph in zip(raw, adjusted, strict=True):
         x, y = arrays[a], arrays[b]
         delta = cliffs_delta(x, y)
-        out.append(PairwiseResult(
-            a=a, b=b, u=u, pvalue=p, p_holm=float(ph), cliffs_delta=delta,
-            rank_biserial=float(2.0 * u / (x.size * y.size) - 1.0), magnitude=effect_magnitude(delta),
-            significant=bool(ph < alpha), mean_a=float(x.mean()), mean_b=float(y.mean()),
-            median_a=float(np.median(x)), median_b=float(np.median(y))))
+        out.append(
+            PairwiseResult(
+                a=a,
+                b=b,
+                u=u,
+                pvalue=p,
+                p_holm=float(ph),
+                cliffs_delta=delta,
+                rank_biserial=float(2.0 * u / (x.size * y.size) - 1.0),
+                magnitude=effect_magnitude(delta),
+                significant=bool(ph < alpha),
+                mean_a=float(x.mean()),
+                mean_b=float(y.mean()),
+                median_a=float(np.median(x)),
+                median_b=float(np.median(y)),
+            )
+        )
     return out
 
 
@@ -225,8 +246,9 @@ def _percentile_interval(estimate: float, boots: np.ndarray, confidence: float) 
     return Interval(float(estimate), float(lo), float(hi), confidence)
 
 
-def bootstrap_mean_ci(x: Sequence[float] | np.ndarray, *, confidence: float = 0.95, n_boot: int = 2000,
-                      seed: int = 0) -> Interval:
+def bootstrap_mean_ci(
+    x: Sequence[float] | np.ndarray, *, confidence: float = 0.95, n_boot: int = 2000, seed: int = 0
+) -> Interval:
     """Percentile bootstrap CI of the mean of ``x`` (resampling values with replacement)."""
     a = _array(x)
     rng = np.random.default_rng(seed)
@@ -234,12 +256,18 @@ def bootstrap_mean_ci(x: Sequence[float] | np.ndarray, *, confidence: float = 0.
     chunk = max(1, 2_000_000 // a.size)
     for start in range(0, n_boot, chunk):
         k = min(chunk, n_boot - start)
-        boots[start:start + k] = a[rng.integers(0, a.size, size=(k, a.size))].mean(axis=1)
+        boots[start : start + k] = a[rng.integers(0, a.size, size=(k, a.size))].mean(axis=1)
     return _percentile_interval(float(a.mean()), boots, confidence)
 
 
-def bootstrap_diff_ci(a: Sequence[float] | np.ndarray, b: Sequence[float] | np.ndarray, *,
-                      confidence: float = 0.95, n_boot: int = 2000, seed: int = 0) -> Interval:
+def bootstrap_diff_ci(
+    a: Sequence[float] | np.ndarray,
+    b: Sequence[float] | np.ndarray,
+    *,
+    confidence: float = 0.95,
+    n_boot: int = 2000,
+    seed: int = 0,
+) -> Interval:
     """CI of ``mean(a) - mean(b)`` for independent samples (each resampled on its own)."""
     x, y = _array(a), _array(b)
     rng = np.random.default_rng(seed)
@@ -248,9 +276,15 @@ def bootstrap_diff_ci(a: Sequence[float] | np.ndarray, b: Sequence[float] | np.n
     return _percentile_interval(float(x.mean() - y.mean()), bx - by, confidence)
 
 
-def bootstrap_statistic_ci(statistic: Callable[[np.ndarray], float], n_items: int, *,
-                           groups: Sequence[Any] | np.ndarray | None = None, confidence: float = 0.95,
-                           n_boot: int = 1000, seed: int = 0) -> Interval:
+def bootstrap_statistic_ci(
+    statistic: Callable[[np.ndarray], float],
+    n_items: int,
+    *,
+    groups: Sequence[Any] | np.ndarray | None = None,
+    confidence: float = 0.95,
+    n_boot: int = 1000,
+    seed: int = 0,
+) -> Interval:
     """CI of ``statistic(indices)`` over bootstrap resamples of ``n_items`` items.
 
     ``statistic`` gets an integer index array (with repeats) and returns a number; the estimate
@@ -285,8 +319,9 @@ def macro_f1(y_true: np.ndarray, y_pred: np.ndarray, n_classes: int) -> float:
     A class absent from both truth and prediction counts as F1 = 0, as in scikit-learn's
     ``f1_score(average='macro', labels=range(n_classes), zero_division=0)``.
     """
-    cm = np.bincount(y_true * n_classes + y_pred, minlength=n_classes * n_classes).reshape(n_classes,
-                                                                                           n_classes)
+    cm = np.bincount(y_true * n_classes + y_pred, minlength=n_classes * n_classes).reshape(
+        n_classes, n_classes
+    )
     tp = np.diag(cm).astype(np.float64)
     denom = cm.sum(axis=0) + cm.sum(axis=1)
     f1 = np.divide(2 * tp, denom, out=np.zeros(n_classes), where=denom > 0)
@@ -317,11 +352,17 @@ PLATEAU_DEFINITION = (
     "talks to plateau = the first talk t (1-based) from which the moving average of the mean reward "
     "per talk (window {smoothing}, trailing) stays at or above final - {tol:.0%} x scale for every "
     "later talk, where final = mean of the last {window} talks and scale = max(|final|, "
-    "|final - first talk|); a curve that never falls below the band has plateau 1.")
+    "|final - first talk|); a curve that never falls below the band has plateau 1."
+)
 
 
-def plateau(curve: Sequence[float] | np.ndarray, *, tolerance: float = 0.05, final_window: int | None = None,
-            smoothing: int = 3) -> Plateau:
+def plateau(
+    curve: Sequence[float] | np.ndarray,
+    *,
+    tolerance: float = 0.05,
+    final_window: int | None = None,
+    smoothing: int = 3,
+) -> Plateau:
     """Talks a rising learning curve needs to reach within ``tolerance`` of its final level.
 
     * ``final`` = mean of the last ``final_window`` points (default: the last 20% of the curve,
@@ -353,5 +394,12 @@ def plateau(curve: Sequence[float] | np.ndarray, *, tolerance: float = 0.05, fin
     smooth = (csum[idx + 1] - csum[lo]) / (idx + 1 - lo)
     below = np.flatnonzero(smooth < threshold)
     talks = 1 if below.size == 0 else int(below[-1]) + 2
-    return Plateau(talks=talks if talks <= n else None, start=start, final=final, threshold=float(threshold),
-                   tolerance=tolerance, smoothing=smoothing, final_window=window)
+    return Plateau(
+        talks=talks if talks <= n else None,
+        start=start,
+        final=final,
+        threshold=float(threshold),
+        tolerance=tolerance,
+        smoothing=smoothing,
+        final_window=window,
+    )

@@ -1,0 +1,322 @@
+"""Fig. 7 of the paper: personalisation over many talks with one simulated individual.
+
+Protocol: ``Protocol.repetitions`` repetitions; repetition ``r`` is one simulated individual
+(``create_user(persona, individual=...)``: a person sampled around the persona, with personal
+preferences that differ from the base population the model was trained on) who has
+``Protocol.talks`` talks of ``Protocol.rounds`` rounds with the robot. The MPC module (H=1)
+starts from the base model (trained without outlier removal) and, after every talk, adapts
+through :class:`framework.adaptation.Adapter`:
+
+* ``retrain`` (the paper's): a fresh model on all of this person's samples (weight 1) plus
+  ``Protocol.base_samples`` rows bootstrapped from the base dataset (weight 0.05);
+* ``ensemble`` (the paper's variant that "did worse"): one new model per talk, soft voting;
+* ``none``: the base model throughout (the reference).
+
+For each (model, variant) the figure is the mean reward per decision of each talk, averaged
+over repetitions, with a bootstrap 95% band across repetitions; the plateau is
+:func:`framework.experiments.stats.plateau` of that mean curve. Each repetition meets the same
+individual and gaze strategies in every variant, so differences are paired.
+
+Cost: the ensemble's prediction time grows with one member per talk, so by default only
+LightGBM runs the ensemble variant (``ENSEMBLE_MODELS``); a Random Forest ensemble of 50 x 500
+trees would need minutes per talk on this machine.
+"""
+
+from __future__ import annotations
+
+import csv
+from typing import Any
+
+import numpy as np
+
+from framework.experiments import plots
+from framework.experiments.claims import Claim, grade
+from framework.experiments.common import MODEL_TITLES, Protocol, base_dataset, model_file
+from framework.experiments.evaluate import make_mpc
+from framework.experiments.runner import Runner, Unit, write_json_atomic
+from framework.experiments.stats import (
+    PLATEAU_DEFINITION,
+    bootstrap_diff_ci,
+    bootstrap_mean_ci,
+    plateau,
+)
+
+NAME = "adapt"
+VARIANTS: tuple[str, ...] = ("none", "retrain", "ensemble")
+ENSEMBLE_MODELS: tuple[str, ...] = ("lgbm",)
+#: The paper's plateau talks (RF about 15, LGBM about 25).
+PAPER_PLATEAU: dict[str, int] = {"rf": 15, "lgbm": 25}
+#: "Similar after N talks": our plateau within this many talks of the paper's, or earlier, holds.
+PLATEAU_SLACK = 5
+TOLERANCE = 0.05
+#: talks at the start and at the end compared for "the reward rises"
+EDGE = 5
+
+
+def individual_of(seed: int, repetition: int) -> tuple[int, int]:
+    """(individual id, user seed) of repetition ``repetition``."""
+    rng = np.random.default_rng([seed, 104_729, repetition])
+    return int(rng.integers(1, 1_000_000)), int(rng.integers(0, 2**31 - 1))
+
+
+def adapt_unit(
+    model_path: str,
+    dataset: str,
+    variant: str,
+    repetition: int,
+    talks: int,
+    rounds: int,
+    seed: int,
+    persona: str,
+    base_samples: int,
+) -> dict[str, Any]:
+    """One individual, ``talks`` talks, adapting after each with ``variant``: mean reward per talk."""
+    from framework.dataset import read_dataset
+    from framework.decision import DecisionContext, Feedback, decide_now
+    from framework.events import GAZE_STRATEGIES
+    from framework.user_models import load_model
+    from simulator.simulation import simulate_talk
+    from simulator.users import create_user
+
+    base_model = load_model(model_path).model
+    individual, user_seed = individual_of(seed, repetition)
+    user = create_user(persona, individual, user_seed)
+    options: dict[str, Any] = {}
+    if variant != "none":
+        options = {
+            "adapt": True,
+            "base_dataset": read_dataset(dataset),
+            "adapt_strategy": variant,
+            "adapt_options": {"base_samples": base_samples},
+        }
+    # one MPC module for the whole relationship with this person, as in `hri run --adapt --talks N`
+    mpc = make_mpc(base_model, 1, seed + 1000 * repetition, **options)
+    rng = np.random.default_rng([seed, 15_485_863, repetition])
+    means: list[float] = []
+    goods: list[float] = []
+    for talk in range(talks):
+        strategy = GAZE_STRATEGIES[int(rng.integers(0, len(GAZE_STRATEGIES)))]
+        samples = simulate_talk(
+            user, lambda ctx: decide_now(mpc, ctx), rounds=rounds, gaze_strategy=strategy, talk=talk
+        )
+        means.append(float(np.mean([s.reward for s in samples])))
+        goods.append(float(np.mean([s.label == "good" for s in samples])))
+        if variant != "none":
+            for s in samples:  # the planner's feedback after each round, then end of talk
+                ctx = DecisionContext(
+                    observation=s.before, robot_state=s.robot_before, talk=talk, round=s.round
+                )
+                mpc.apply_user_feedback(
+                    Feedback(context=ctx, action=s.action, after=s.after, reward=s.reward, label=s.label)
+                )
+            mpc.adapt_now(talk)
+    return {"individual": individual, "reward": means, "good_share": goods}
+
+
+def run(runner: Runner, p: Protocol) -> dict[str, Any]:
+    out = runner.out / NAME
+    out.mkdir(parents=True, exist_ok=True)
+    dataset = base_dataset(runner, p)
+    units: list[Unit] = []
+    combos: list[tuple[str, str]] = []
+    for m in p.adapt_models:
+        path = model_file(runner, p, m)
+        for v in VARIANTS:
+            if v == "ensemble" and m not in ENSEMBLE_MODELS:
+                continue
+            combos.append((m, v))
+            for r in range(p.repetitions):
+                units.append(
+                    Unit(
+                        f"{m}-{v}-{r:03d}",
+                        adapt_unit,
+                        {
+                            "model_path": str(path),
+                            "dataset": str(dataset),
+                            "variant": v,
+                            "repetition": r,
+                            "talks": p.talks,
+                            "rounds": p.rounds,
+                            "seed": p.seed,
+                            "persona": p.persona,
+                            "base_samples": p.base_samples,
+                        },
+                    )
+                )
+    # the expensive ones (retraining every talk) first
+    units.sort(key=lambda u: (u.kwargs["variant"] == "none", u.key))
+    params = {
+        "talks": p.talks,
+        "rounds": p.rounds,
+        "seed": p.seed,
+        "persona": p.persona,
+        "sims": p.sims,
+        "base_samples": p.base_samples,
+        "model_params": {k: dict(v) for k, v in sorted(p.model_params.items())},
+    }
+    results = runner.run(NAME, params, units, label="adapt: talks with one individual")
+    curves: dict[str, Any] = {}
+    for m, v in combos:
+        mat = np.array([results[f"{m}-{v}-{r:03d}"]["reward"] for r in range(p.repetitions)])
+        mean = mat.mean(axis=0)
+        band = [bootstrap_mean_ci(mat[:, t], seed=p.seed + t) for t in range(p.talks)]
+        pl = plateau(mean, tolerance=TOLERANCE)
+        first = mat[:, : min(EDGE, p.talks)].mean(axis=1)
+        last = mat[:, -min(EDGE, p.talks) :].mean(axis=1)
+        curves[f"{m}-{v}"] = {
+            "model": m,
+            "variant": v,
+            "mean": mean.tolist(),
+            "low": [b.low for b in band],
+            "high": [b.high for b in band],
+            "plateau": pl.to_dict(),
+            "first": float(first.mean()),
+            "last": float(last.mean()),
+            "gain": bootstrap_diff_ci(last, first, seed=p.seed).to_dict(),
+            "last_per_rep": last.tolist(),
+        }
+    csv_path = out / "reward_per_talk.csv"
+    with csv_path.open("w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(["model", "variant", "repetition", "talk", "mean_reward"])
+        for m, v in combos:
+            for r in range(p.repetitions):
+                for t, x in enumerate(results[f"{m}-{v}-{r:03d}"]["reward"]):
+                    w.writerow([m, v, r, t + 1, f"{x:.6g}"])
+    figures = []
+    for m in p.adapt_models:
+        sel = {
+            f"{MODEL_TITLES.get(m, m)} {v}": (c["mean"], c["low"], c["high"])
+            for k, c in curves.items()
+            if c["model"] == m
+            for v in [c["variant"]]
+        }
+        pls = {
+            f"{MODEL_TITLES.get(m, m)} {c['variant']}": c["plateau"]["talks"]
+            for c in curves.values()
+            if c["model"] == m and c["variant"] == "retrain"
+        }
+        fig = plots.learning_curves(
+            sel,
+            out / f"fig7_{m}.png",
+            plateaus=pls,
+            title=f"Adaptation of {MODEL_TITLES.get(m, m)}: mean reward per talk "
+            f"({p.repetitions} individuals, 95% bootstrap band)",
+        )
+        figures.append(
+            {
+                "title": f"Fig. 7: adaptation, {MODEL_TITLES.get(m, m)}",
+                "path": str(fig.relative_to(runner.out)),
+            }
+        )
+    lines = [
+        "| model | variant | first {e} talks | last {e} talks | gain (95% CI) | talks to plateau |".format(
+            e=min(EDGE, p.talks)
+        ),
+        "|---|---|---|---|---|---|",
+    ]
+    for c in curves.values():
+        g = c["gain"]
+        t = c["plateau"]["talks"]
+        lines.append(
+            f"| {MODEL_TITLES.get(c['model'], c['model'])} | {c['variant']} | {c['first']:.3f} | "
+            f"{c['last']:.3f} | {g['estimate']:+.3f} ({g['low']:+.3f} .. {g['high']:+.3f}) | "
+            f"{t if t is not None else 'not reached'} |"
+        )
+    section: dict[str, Any] = {
+        "name": NAME,
+        "title": "Adaptation to individuals (paper Fig. 7)",
+        "protocol": (
+            f"{p.repetitions} simulated individuals of persona {p.persona} x {p.talks} talks x {p.rounds} "
+            f"rounds; after every talk: retrain on the person's samples (weight 1) + {p.base_samples} "
+            f"bootstrapped base rows (weight 0.05), or add a voting member ({', '.join(ENSEMBLE_MODELS)} "
+            "only), or no adaptation"
+        ),
+        "plateau_definition": PLATEAU_DEFINITION.format(
+            smoothing=3, tol=TOLERANCE, window=max(1, round(0.2 * p.talks))
+        ),
+        "curves": curves,
+        "csv": [str(csv_path.relative_to(runner.out))],
+        "figures": figures,
+        "tables": [
+            {"title": "Mean reward per decision, start vs. end, and plateau", "markdown": "\n".join(lines)}
+        ],
+        "talks": p.talks,
+    }
+    section["claims"] = [c.to_dict() for c in claims(section)]
+    write_json_atomic(out / "section.json", section)
+    return section
+
+
+def claims(section: dict[str, Any]) -> list[Claim]:
+    """Verdicts for SPEC section 9, row 4."""
+    out: list[Claim] = []
+    curves = section["curves"]
+    for m, paper_talks, text in (
+        ("rf", 15, "Random Forest raises the reward from 0.5 to almost 1.0 after 15 talks"),
+        ("lgbm", 25, "LGBM reaches a similar result after 25 talks"),
+    ):
+        c = curves.get(f"{m}-retrain")
+        if c is None:
+            continue
+        g = c["gain"]
+        rises = g["low"] > 0
+        t = c["plateau"]["talks"]
+        in_time = t is not None and t <= paper_talks + PLATEAU_SLACK
+        ref = curves.get(f"{m}-none")
+        beats = ref is not None and c["last"] > ref["last"]
+        out.append(
+            Claim(
+                id=f"adapt.{m}_improves",
+                experiment="adapt",
+                paper=text,
+                ours=(
+                    f"mean reward per decision {c['first']:.3f} (first talks) -> {c['last']:.3f} (last "
+                    "talks), gain "
+                    f"{g['estimate']:+.3f} (CI {g['low']:+.3f} .. {g['high']:+.3f}); plateau at talk "
+                    f"{t if t is not None else 'not reached'}"
+                    + (f"; no adaptation ends at {ref['last']:.3f}" if ref else "")
+                ),
+                verdict=grade(rises and in_time and beats, rises),
+                criterion=(
+                    f"holds if the gain from the first to the last {EDGE} talks has a bootstrap 95% CI "
+                    "above 0, the "
+                    f"plateau (see definition) comes by talk {paper_talks} + {PLATEAU_SLACK}, and the "
+                    "adapted model "
+                    "ends above the non-adapting one; partly if only the gain is significant; otherwise "
+                    "does not "
+                    "hold. Absolute levels are not compared: our reward scale comes from a different "
+                    "simulated "
+                    "user"
+                ),
+                reason=f"significant rise: {rises}; plateau in time: {in_time}; above no adaptation: {beats}",
+            )
+        )
+    ens, ref = curves.get("lgbm-ensemble"), curves.get("lgbm-none")
+    if ens is not None and ref is not None:
+        d = bootstrap_diff_ci(ens["last_per_rep"], ref["last_per_rep"], seed=1)
+        worse_sig = d.high < 0
+        worse = d.estimate < 0
+        out.append(
+            Claim(
+                id="adapt.ensemble_worse",
+                experiment="adapt",
+                paper="the ensemble-vote variant did worse than the base model",
+                ours=(
+                    f"last {EDGE} talks: ensemble {ens['last']:.3f} vs. base model {ref['last']:.3f} "
+                    f"(difference {d.estimate:+.3f}, CI {d.low:+.3f} .. {d.high:+.3f})"
+                ),
+                verdict=grade(worse_sig, worse),
+                criterion=f"mean reward per decision over the last {EDGE} talks, ensemble minus "
+                "non-adapting LightGBM: holds "
+                "if the bootstrap 95% CI is below 0, partly if the difference is negative but the CI "
+                "includes 0, "
+                "otherwise does not hold",
+                reason="significantly worse"
+                if worse_sig
+                else "worse, not significantly"
+                if worse
+                else "not worse",
+            )
+        )
+    return out

@@ -1,0 +1,310 @@
+"""Fig. 5 of the paper: the reward the MPC module earns with each user model.
+
+Protocol: for each model (trained on the 75% split of the base dataset without outlier
+removal), ``Protocol.experiments`` simulated experiments of ``Protocol.rounds`` rounds; in every
+round the MPC decision module (:class:`framework.mpc.MPCDecision`, horizon 1 = the paper's greedy
+choice) picks the robot's action through the same ``decide`` a live run uses
+(:func:`framework.decision.decide_now`), the simulated user reacts
+(:func:`simulator.simulation.simulate_talk`), and Eq. 1 scores the change. The figure is the sum
+of Eq. 1 over the rounds of one experiment. Experiment ``i`` meets the same simulated person and
+robot gaze strategy for every model (:func:`~framework.experiments.common.experiment_seed`), so
+the comparison is paired by design; the tests below treat the groups as independent anyway
+(Kruskal-Wallis, then Holm-corrected pairwise Mann-Whitney U with Cliff's delta), which is the
+conservative choice.
+"""
+
+from __future__ import annotations
+
+import csv
+import time
+from collections import Counter
+from typing import Any
+
+import numpy as np
+
+from framework.experiments import plots
+from framework.experiments.claims import FAILS, PARTLY, Claim, grade
+from framework.experiments.common import (
+    MODEL_TITLES,
+    Protocol,
+    base_dataset,
+    chunks,
+    experiment_seed,
+    model_file,
+)
+from framework.experiments.runner import Runner, Unit, write_json_atomic
+from framework.experiments.stats import (
+    bootstrap_mean_ci,
+    describe,
+    find_pair,
+    kruskal_wallis,
+    pairwise_mannwhitney,
+)
+
+NAME = "evaluate"
+ALPHA = 0.05
+CHUNK = 25
+
+
+def make_mpc(model: Any, horizon: int, seed: int, **options: Any) -> Any:
+    """An MPC decision module over a fitted user model, prepared (what its ``setup`` does)."""
+    from framework.mpc import MPCDecision
+
+    mpc = MPCDecision(model=model, horizon=horizon, seed=seed, progress=False, **options)
+    mpc.prepare()
+    return mpc
+
+
+def run_talks(
+    model_path: str,
+    start: int,
+    stop: int,
+    seed: int,
+    persona: str,
+    rounds: int,
+    horizon: int = 1,
+    dataset: str | None = None,
+) -> dict[str, Any]:
+    """Experiments ``start..stop-1`` with the MPC module over the model in ``model_path``.
+
+    Returns per experiment the sum of Eq. 1, the decision times (ms, wall clock around
+    ``decide``), and overall label and action counts. Horizons above 1 need the base
+    ``dataset`` (the MPC module fits its transition model on it, once per unit).
+    """
+    from framework.decision import decide_now
+    from framework.user_models import load_model
+    from simulator.simulation import simulate_talk
+    from simulator.users import create_user
+
+    model = load_model(model_path).model
+    options: dict[str, Any] = {}
+    if horizon > 1:
+        from framework.dataset import read_dataset
+        from framework.transition_model import TransitionModel
+
+        if dataset is None:
+            raise ValueError("horizon > 1 needs the base dataset")
+        options["transition"] = TransitionModel().fit(read_dataset(dataset))
+    rewards: list[float] = []
+    times: list[float] = []
+    labels: Counter[str] = Counter()
+    actions: Counter[str] = Counter()
+    for i in range(start, stop):
+        user_seed, strategy = experiment_seed(seed, i)
+        mpc = make_mpc(model, horizon, seed + i, **options)
+        user = create_user(persona, None, user_seed)
+
+        def policy(ctx: Any, _mpc: Any = mpc) -> Any:
+            t0 = time.perf_counter()
+            d = decide_now(_mpc, ctx)
+            times.append((time.perf_counter() - t0) * 1000.0)
+            return d
+
+        samples = simulate_talk(user, policy, rounds=rounds, gaze_strategy=strategy, talk=0)
+        rewards.append(float(sum(s.reward for s in samples)))
+        labels.update(s.label for s in samples)
+        actions.update(s.action for s in samples)
+    return {"rewards": rewards, "decision_ms": times, "labels": dict(labels), "actions": dict(actions)}
+
+
+def talk_units(
+    runner: Runner, p: Protocol, models: tuple[str, ...], experiments: int, horizon: int, prefix: str = ""
+) -> list[Unit]:
+    dataset = str(base_dataset(runner, p)) if horizon > 1 else None
+    units = []
+    for m in models:
+        path = model_file(runner, p, m)
+        for a, b in chunks(experiments, CHUNK):
+            units.append(
+                Unit(
+                    f"{prefix}{m}-h{horizon}-{a:05d}-{b:05d}",
+                    run_talks,
+                    {
+                        "model_path": str(path),
+                        "start": a,
+                        "stop": b,
+                        "seed": p.seed,
+                        "persona": p.persona,
+                        "rounds": p.rounds,
+                        "horizon": horizon,
+                        "dataset": dataset,
+                    },
+                )
+            )
+    return units
+
+
+def merge(results: dict[str, dict[str, Any]], keys: list[str]) -> dict[str, Any]:
+    rewards: list[float] = []
+    times: list[float] = []
+    labels: Counter[str] = Counter()
+    actions: Counter[str] = Counter()
+    for k in keys:
+        r = results[k]
+        rewards += r["rewards"]
+        times += r["decision_ms"]
+        labels.update(r["labels"])
+        actions.update(r["actions"])
+    return {"rewards": rewards, "decision_ms": times, "labels": dict(labels), "actions": dict(actions)}
+
+
+def part_params(p: Protocol) -> dict[str, Any]:
+    return {
+        "experiments": p.experiments,
+        "rounds": p.rounds,
+        "seed": p.seed,
+        "persona": p.persona,
+        "sims": p.sims,
+        "model_params": {k: dict(v) for k, v in sorted(p.model_params.items())},
+        "horizon": 1,
+    }
+
+
+def per_model_results(runner: Runner, p: Protocol, models: tuple[str, ...]) -> dict[str, dict[str, Any]]:
+    """The evaluation's talks of ``models`` (cached units are shared with ``hri experiment evaluate``)."""
+    units = talk_units(runner, p, models, p.experiments, 1)
+    results = runner.run(NAME, part_params(p), units, label="evaluate: MPC talks per model")
+    return {m: merge(results, [u.key for u in units if u.key.startswith(f"{m}-h1-")]) for m in models}
+
+
+def model_rewards(runner: Runner, p: Protocol, models: tuple[str, ...]) -> dict[str, list[float]]:
+    """Reward per evaluation experiment of each model (in experiment order)."""
+    return {m: r["rewards"] for m, r in per_model_results(runner, p, models).items()}
+
+
+def run(runner: Runner, p: Protocol) -> dict[str, Any]:
+    out = runner.out / NAME
+    out.mkdir(parents=True, exist_ok=True)
+    per_model = per_model_results(runner, p, p.models)
+    groups = {m: np.asarray(per_model[m]["rewards"]) for m in p.models}
+    kw = kruskal_wallis(groups)
+    pairs = pairwise_mannwhitney(groups, alpha=ALPHA)
+    summary: dict[str, Any] = {
+        m: {**describe(g).to_dict(), "ci": bootstrap_mean_ci(g, seed=p.seed).to_dict()}
+        for m, g in groups.items()
+    }
+    ranking = sorted(p.models, key=lambda m: -summary[m]["mean"])
+    csv_path = out / "rewards.csv"
+    with csv_path.open("w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(["model", "experiment", "reward_sum"])
+        for m in p.models:
+            for i, r in enumerate(per_model[m]["rewards"]):
+                w.writerow([m, i, f"{r:.6g}"])
+    fig = plots.box_plot(
+        {MODEL_TITLES.get(m, m): groups[m] for m in p.models},
+        out / "fig5_rewards.png",
+        title=f"Sum of Eq. 1 per simulated experiment ({p.experiments} x {p.rounds} rounds, MPC H=1)",
+        ylabel="reward per experiment",
+        highlight=[MODEL_TITLES["lgbm"], MODEL_TITLES["rf"]],
+    )
+    section: dict[str, Any] = {
+        "name": NAME,
+        "title": "Evaluation with the MPC module (paper Fig. 5)",
+        "protocol": (
+            f"{p.experiments} simulated experiments x {p.rounds} rounds per model, persona {p.persona}, "
+            "MPC with prediction/control horizon 1, models trained without outlier removal; the same "
+            "simulated people and gaze strategies for every model"
+        ),
+        "summary": summary,
+        "ranking": ranking,
+        "kruskal": kw.__dict__,
+        "pairs": [r.to_dict() for r in pairs],
+        "labels": {m: per_model[m]["labels"] for m in p.models},
+        "actions": {m: per_model[m]["actions"] for m in p.models},
+        "csv": [str(csv_path.relative_to(runner.out))],
+        "figures": [{"title": "Fig. 5: reward per experiment", "path": str(fig.relative_to(runner.out))}],
+        "tables": [
+            {"title": "Reward per experiment (sum of Eq. 1 over the rounds)", "markdown": _table(p, summary)},
+            {"title": "Pairwise Mann-Whitney U (two-sided, Holm-corrected)", "markdown": _pairs_table(pairs)},
+        ],
+    }
+    section["claims"] = [c.to_dict() for c in claims(section)]
+    write_json_atomic(out / "section.json", section)
+    return section
+
+
+def _table(p: Protocol, summary: dict[str, Any]) -> str:
+    lines = ["| model | mean (95% CI) | median | Q1 | Q3 | n |", "|---|---|---|---|---|---|"]
+    for m in p.models:
+        s = summary[m]
+        lines.append(
+            f"| {MODEL_TITLES.get(m, m)} | {s['mean']:.3f} ({s['ci']['low']:.3f} .. {s['ci']['high']:.3f}) "
+            f"| {s['median']:.3f} | {s['q1']:.3f} | {s['q3']:.3f} | {s['n']} |"
+        )
+    return "\n".join(lines)
+
+
+def _pairs_table(pairs: list[Any]) -> str:
+    lines = [
+        "| a | b | U | p | p (Holm) | Cliff's delta | effect | significant |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in pairs:
+        lines.append(
+            f"| {r.a} | {r.b} | {r.u:.0f} | {r.pvalue:.3g} | {r.p_holm:.3g} | {r.cliffs_delta:+.3f} | "
+            f"{r.magnitude} | {'yes' if r.significant else 'no'} |"
+        )
+    return "\n".join(lines)
+
+
+def claims(section: dict[str, Any]) -> list[Claim]:
+    """Verdicts for SPEC section 9, row 2."""
+    out: list[Claim] = []
+    ranking: list[str] = section["ranking"]
+    summary = section["summary"]
+    if not {"lgbm", "rf"} <= set(ranking):
+        return out
+    top2 = set(ranking[:2])
+    full = ranking[:2] == ["lgbm", "rf"]
+    partial = top2 == {"lgbm", "rf"} or ranking[0] == "lgbm"
+    out.append(
+        Claim(
+            id="evaluate.lgbm_best_rf_second",
+            experiment=NAME,
+            paper="LGBM earns the highest reward per experiment, Random Forest second (Fig. 5)",
+            ours="ranking by mean reward: " + " > ".join(f"{m} {summary[m]['mean']:.2f}" for m in ranking),
+            verdict=grade(full, partial),
+            criterion="rank by mean reward per experiment: holds if LightGBM is 1st and RF 2nd; partly "
+            "if they are "
+            "the top two in the other order or LightGBM is 1st; otherwise does not hold",
+            reason=f"top two: {ranking[0]}, {ranking[1]}",
+        )
+    )
+    from framework.experiments.stats import PairwiseResult
+
+    pairs = [PairwiseResult(**d) for d in section["pairs"]]
+    others = [m for m in ranking if m not in ("lgbm", "rf")]
+    checks: list[tuple[str, str, bool]] = []
+    for leader in ("lgbm", "rf"):
+        for o in others:
+            r, sign = find_pair(pairs, leader, o)
+            better = sign * r.cliffs_delta > 0
+            checks.append((leader, o, bool(r.significant and better)))
+    n_ok = sum(ok for _, _, ok in checks)
+    kw_ok = section["kruskal"]["pvalue"] < ALPHA
+    failed = [f"{a}>{b}" for a, b, ok in checks if not ok]
+    verdict = grade(kw_ok and n_ok == len(checks), n_ok * 2 >= len(checks)) if checks else FAILS
+    if not checks:
+        verdict = PARTLY if kw_ok else FAILS
+    out.append(
+        Claim(
+            id="evaluate.lead_significant",
+            experiment=NAME,
+            paper="the lead of LGBM and RF over the other models is statistically significant",
+            ours=(
+                f"Kruskal-Wallis H={section['kruskal']['statistic']:.1f}, "
+                f"p={section['kruskal']['pvalue']:.3g}; "
+                f"{n_ok} of {len(checks)} pairs (LGBM or RF vs. each other model) significantly better"
+            ),
+            verdict=verdict,
+            criterion=f"holds if Kruskal-Wallis p < {ALPHA} and every pair (LGBM vs. X, RF vs. X, X "
+            "among the other "
+            f"models) has Holm-adjusted Mann-Whitney p < {ALPHA} with Cliff's delta in favour of LGBM/RF; "
+            "partly if at least half of these pairs are; otherwise does not hold",
+            reason="all pairs significant"
+            if not failed
+            else f"not significantly better: {', '.join(failed)}",
+        )
+    )
+    return out

@@ -1,0 +1,58 @@
+"""Run a list of experiments into one output folder and (re)write its report.
+
+This is what ``hri experiment NAME`` and ``hri reproduce`` both call, so the one-command
+reproduction and the single experiments run exactly the same code.
+"""
+
+from __future__ import annotations
+
+import importlib
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from framework.errors import ConfigError
+from framework.experiments.common import Protocol
+from framework.experiments.report import EXPERIMENTS, record_run, write_report
+from framework.experiments.runner import Runner
+
+NAMES: tuple[str, ...] = tuple(name for name, _ in EXPERIMENTS)
+
+
+def run_experiments(
+    names: Sequence[str],
+    protocol: Protocol,
+    out: Path | str,
+    *,
+    backend: str = "loky",
+    scheduler: str | None = None,
+    jobs: int | None = None,
+    progress: bool = True,
+    command: str = "",
+) -> tuple[Path, dict[str, Any]]:
+    """Run ``names`` in order (cached parts are reused), write ``report.md``; returns (path, run record)."""
+    unknown = [n for n in names if n not in NAMES]
+    if unknown:
+        raise ConfigError(f"unknown experiment(s) {', '.join(unknown)} (known: {', '.join(NAMES)})")
+    out = Path(out)
+    started = time.strftime("%Y-%m-%d %H:%M:%S")
+    t0 = time.perf_counter()
+    with Runner(out, backend=backend, scheduler=scheduler, jobs=jobs, progress=progress) as runner:
+        for name in names:
+            module = importlib.import_module(f"framework.experiments.{name}")
+            module.run(runner, protocol)
+        entry = {
+            "started": started,
+            "command": command,
+            "backend": runner.description,
+            "wall_s": time.perf_counter() - t0,
+            "experiments": list(names),
+            "parts": {
+                k: {"computed": v.computed, "reused": v.reused, "wall_s": v.wall_s}
+                for k, v in runner.stats.items()
+            },
+        }
+    runs = record_run(out, entry)
+    path = write_report(out, protocol.to_dict(), runs=runs)
+    return path, entry

@@ -1,0 +1,253 @@
+"""Fig. 6 of the paper: how long ``adaptive_decision`` takes with each user model.
+
+Protocol: ``Protocol.interactions`` decisions per model (3600 = 300 talks x 12 rounds, the
+paper's count) in simulated talks exactly as in the evaluation (MPC, horizon 1), timing each
+call of the decision module's ``decide`` (predict the reaction to all 14 actions in one batched
+model call, then pick the best: the paper's ``adaptive_decision`` + ``get_best_action``) with
+``time.perf_counter``. The models are timed **one after another in one process** (the part runs
+with one job whatever ``--jobs`` says), so they do not compete for the two cores; other load on
+the machine still shows up as outliers, which is why the report gives medians and p99.
+Model size = the saved model file.
+"""
+
+from __future__ import annotations
+
+import csv
+from typing import Any
+
+import numpy as np
+
+from framework.experiments import plots
+from framework.experiments.claims import Claim, grade
+from framework.experiments.common import MODEL_TITLES, Protocol, model_file, trained_models
+from framework.experiments.evaluate import run_talks
+from framework.experiments.runner import Runner, Unit, write_json_atomic
+from framework.experiments.stats import describe
+
+NAME = "timing"
+#: Models with learned structure (the baselines random / one_rule are excluded from "fastest learned").
+LEARNED = ("dt", "rf", "adaboost", "lgbm", "knn")
+#: "LGBM close to the fastest": median within this factor of the fastest learned model (partly: 5x).
+CLOSE_FACTOR = 2.0
+#: "RF about 4x slower than LGBM": mean ratio at least 3 (4 minus 25%) holds, at least 1.5 partly.
+RF_RATIO_FULL, RF_RATIO_PARTIAL = 3.0, 1.5
+#: "LGBM model over 10x smaller than RF": size ratio >= 10 holds, >= 3 partly.
+SIZE_FULL, SIZE_PARTIAL = 10.0, 3.0
+
+
+def timing_unit(
+    model_path: str,
+    talks: int,
+    seed: int,
+    persona: str,
+    rounds: int,
+    interactions: int,
+) -> dict[str, Any]:
+    r = run_talks(model_path, 0, talks, seed, persona, rounds, 1)
+    return {"decision_ms": r["decision_ms"][:interactions]}
+
+
+def run(runner: Runner, p: Protocol) -> dict[str, Any]:
+    out = runner.out / NAME
+    out.mkdir(parents=True, exist_ok=True)
+    talks = -(-p.interactions // p.rounds)
+    units = [
+        Unit(
+            m,
+            timing_unit,
+            {
+                "model_path": str(model_file(runner, p, m)),
+                "talks": talks,
+                "seed": p.seed + 1,
+                "persona": p.persona,
+                "rounds": p.rounds,
+                "interactions": p.interactions,
+            },
+        )
+        for m in p.models
+    ]
+    params = {
+        "interactions": p.interactions,
+        "rounds": p.rounds,
+        "seed": p.seed,
+        "persona": p.persona,
+        "sims": p.sims,
+        "model_params": {k: dict(v) for k, v in sorted(p.model_params.items())},
+    }
+    results = runner.run(NAME, params, units, jobs=1, label="timing: decisions per model (one at a time)")
+    trained = trained_models(runner, p, p.models, ("none",))
+    times = {m: np.asarray(results[m]["decision_ms"]) for m in p.models}
+    summary: dict[str, Any] = {
+        m: {
+            **describe(t).to_dict(),
+            "total_s": float(t.sum() / 1000.0),
+            "size_mb": trained[f"{m}-none"]["size_bytes"] / 1e6,
+        }
+        for m, t in times.items()
+    }
+    csv_path = out / "decision_times.csv"
+    with csv_path.open("w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(["model", "interaction", "decision_ms"])
+        for m in p.models:
+            for i, t in enumerate(times[m]):
+                w.writerow([m, i, f"{t:.6g}"])
+    fig = plots.box_plot(
+        {MODEL_TITLES.get(m, m): times[m] for m in p.models},
+        out / "fig6_decision_time.png",
+        title=f"Time of adaptive_decision over {p.interactions} interactions per model",
+        ylabel="decision time (ms, log scale)",
+        log=True,
+        highlight=[MODEL_TITLES["lgbm"]],
+    )
+    lines = [
+        "| model | median (ms) | mean (ms) | p99 (ms) | max (ms) | IQR (ms) | share beyond whiskers | "
+        "total (s) | model file (MB) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for m in p.models:
+        s = summary[m]
+        lines.append(
+            f"| {MODEL_TITLES.get(m, m)} | {s['median']:.3f} | {s['mean']:.3f} | {s['p99']:.3f} | "
+            f"{s['maximum']:.3f} | {s['iqr']:.3f} | {s['outlier_share']:.1%} | {s['total_s']:.2f} | "
+            f"{s['size_mb']:.2f} |"
+        )
+    section: dict[str, Any] = {
+        "name": NAME,
+        "title": "Decision time per model (paper Fig. 6)",
+        "protocol": (
+            f"{p.interactions} timed decisions per model (MPC H=1, 14 candidate actions scored in one "
+            "batched call), models timed one after another in one process"
+        ),
+        "summary": summary,
+        "csv": [str(csv_path.relative_to(runner.out))],
+        "figures": [{"title": "Fig. 6: decision time", "path": str(fig.relative_to(runner.out))}],
+        "tables": [{"title": "Decision time and model size", "markdown": "\n".join(lines)}],
+    }
+    section["claims"] = [c.to_dict() for c in claims(section)]
+    write_json_atomic(out / "section.json", section)
+    return section
+
+
+def claims(section: dict[str, Any]) -> list[Claim]:
+    """Verdicts for SPEC section 9, row 3 (six sub-claims)."""
+    s = section["summary"]
+    models = list(s)
+    out: list[Claim] = []
+    by_median = sorted(models, key=lambda m: s[m]["median"])
+    learned = [m for m in LEARNED if m in s]
+    if "random" in s:
+        rank = by_median.index("random") + 1
+        out.append(
+            Claim(
+                id="timing.random_fastest",
+                experiment=NAME,
+                paper="the Random model has the shortest decision time",
+                ours=f"fastest: {by_median[0]} ({s[by_median[0]]['median']:.3f} ms median); Random rank "
+                f"{rank} "
+                f"({s['random']['median']:.3f} ms)",
+                verdict=grade(rank == 1, rank == 2),
+                criterion="by median decision time: holds if Random is fastest, partly if second, "
+                "otherwise does not hold",
+                reason=f"order by median: {' < '.join(by_median)}",
+            )
+        )
+    if "adaboost" in s:
+        rank = len(by_median) - by_median.index("adaboost")
+        out.append(
+            Claim(
+                id="timing.adaboost_slowest",
+                experiment=NAME,
+                paper="AdaBoost has the longest decision time",
+                ours=f"slowest: {by_median[-1]} ({s[by_median[-1]]['median']:.3f} ms median); AdaBoost "
+                f"{s['adaboost']['median']:.3f} ms",
+                verdict=grade(rank == 1, rank == 2),
+                criterion="by median decision time: holds if AdaBoost is slowest, partly if second slowest, "
+                "otherwise does not hold",
+                reason=f"AdaBoost is the {rank}. slowest",
+            )
+        )
+    if "lgbm" in s and learned:
+        fastest = min(learned, key=lambda m: s[m]["median"])
+        ratio = s["lgbm"]["median"] / max(s[fastest]["median"], 1e-12)
+        out.append(
+            Claim(
+                id="timing.lgbm_close_to_fastest",
+                experiment=NAME,
+                paper="LGBM performs comparably to the fastest models",
+                ours=f"LightGBM median {s['lgbm']['median']:.3f} ms = {ratio:.1f}x the fastest learned model "
+                f"({fastest}, {s[fastest]['median']:.3f} ms)",
+                verdict=grade(ratio <= CLOSE_FACTOR, ratio <= 2.5 * CLOSE_FACTOR),
+                criterion=f"holds if LightGBM's median is within {CLOSE_FACTOR:g}x the fastest learned "
+                "model's "
+                f"({', '.join(LEARNED)}); partly within {2.5 * CLOSE_FACTOR:g}x; otherwise does not hold",
+                reason=f"ratio {ratio:.2f}",
+            )
+        )
+    if {"lgbm", "rf"} <= set(s):
+        ratio = s["rf"]["mean"] / max(s["lgbm"]["mean"], 1e-12)
+        out.append(
+            Claim(
+                id="timing.rf_4x_slower",
+                experiment=NAME,
+                paper="Random Forest is on average about 4x slower than LGBM (LGBM 'more than four times "
+                "faster')",
+                ours=f"mean RF {s['rf']['mean']:.3f} ms / LGBM {s['lgbm']['mean']:.3f} ms = {ratio:.1f}x",
+                verdict=grade(ratio >= RF_RATIO_FULL, ratio >= RF_RATIO_PARTIAL),
+                criterion=f"ratio of mean decision times RF / LGBM: holds if >= {RF_RATIO_FULL:g} (4x "
+                "within 25%, or "
+                f"more), partly if >= {RF_RATIO_PARTIAL:g}, otherwise does not hold",
+                reason=f"ratio {ratio:.2f}",
+            )
+        )
+        size = s["rf"]["size_mb"] / max(s["lgbm"]["size_mb"], 1e-12)
+        out.append(
+            Claim(
+                id="timing.lgbm_10x_smaller",
+                experiment=NAME,
+                paper="the LGBM model file is over 10x smaller than RF's",
+                ours=f"RF {s['rf']['size_mb']:.1f} MB / LGBM {s['lgbm']['size_mb']:.2f} MB = {size:.1f}x",
+                verdict=grade(size >= SIZE_FULL, size >= SIZE_PARTIAL),
+                criterion=f"size ratio of the saved files RF / LGBM: holds if >= {SIZE_FULL:g}, partly if >= "
+                f"{SIZE_PARTIAL:g}, otherwise does not hold (formats: RF pickled with joblib + zlib, "
+                "LightGBM as its text model)",
+                reason=f"ratio {size:.2f}",
+            )
+        )
+    if {"dt", "lgbm"} <= set(s):
+        lower_std = s["dt"]["std"] < s["lgbm"]["std"]
+        fewer_out = s["dt"]["outlier_share"] <= s["lgbm"]["outlier_share"]
+        out.append(
+            Claim(
+                id="timing.dt_low_variance",
+                experiment=NAME,
+                paper="the Decision Tree's decision time has a smaller variance and fewer outliers than "
+                "LGBM's",
+                ours=f"std DT {s['dt']['std']:.3f} ms vs LGBM {s['lgbm']['std']:.3f} ms; beyond whiskers DT "
+                f"{s['dt']['outlier_share']:.1%} vs LGBM {s['lgbm']['outlier_share']:.1%}",
+                verdict=grade(lower_std and fewer_out, lower_std or fewer_out),
+                criterion="holds if DT has both a smaller standard deviation and a smaller-or-equal "
+                "share of points "
+                "beyond the box-plot whiskers than LightGBM; partly if one of the two; otherwise does "
+                "not hold",
+                reason=f"smaller std: {lower_std}; fewer outliers: {fewer_out}",
+            )
+        )
+    if "knn" in s and len(learned) >= 2:
+        tail = {m: s[m]["p99"] / max(s[m]["median"], 1e-12) for m in learned}
+        order = sorted(learned, key=lambda m: -tail[m])
+        rank = order.index("knn") + 1
+        out.append(
+            Claim(
+                id="timing.knn_unstable",
+                experiment=NAME,
+                paper="KNN's decision time is unstable, with long outliers",
+                ours="p99 / median: " + ", ".join(f"{m} {tail[m]:.1f}" for m in order),
+                verdict=grade(rank == 1, rank <= (len(order) + 1) // 2),
+                criterion="tail ratio p99 / median among the learned models: holds if KNN's is the "
+                "largest, partly if "
+                "in the upper half, otherwise does not hold",
+                reason=f"KNN rank {rank} of {len(order)}",
+            )
+        )
+    return out
