@@ -18,7 +18,7 @@ question_rate: 0.04
 emotions:
   rate_hz: 1.0
   base: {angry: 0.03, disgust: 0.02, fear: 0.16, happy: 0.16, sad: 0.08, surprise: 0.12, neutral: 0.43}
-  valence_gain: 1.9
+  valence_gain: 1.5
   carry_over: 0.5
 gaze:
   rate_hz: 2.0
@@ -37,11 +37,11 @@ preferences:
   movements: {level: "off", strength: 0.6}
   gaze: {level: "on", strength: 0.6}
 reaction:
-  comfort_gain: 2.8
-  mood_base: -0.6
+  comfort_gain: 2.2
+  mood_base: -0.2
   idle_penalty: 0.3
 noise:
-  mood_sd: 0.25
+  mood_sd: 0.2
   emotion_confusion: 0.12
   gaze_confusion: 0.06
   face_lost_rate: 0.10

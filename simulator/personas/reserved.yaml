@@ -39,7 +39,7 @@ reaction:
   mood_base: -0.3
   idle_penalty: 0.2
 noise:
-  mood_sd: 0.20
+  mood_sd: 0.18
   emotion_confusion: 0.10
   gaze_confusion: 0.05
   face_lost_rate: 0.08
