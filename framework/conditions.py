@@ -4,6 +4,7 @@ Conditions such as ``perception.emotion.happy > 0.3 and round < 6`` are parsed w
 :mod:`ast` and then *interpreted* node by node over a whitelist; nothing is ever passed to
 ``eval``. What the language has:
 
+* an expression may be wrapped in braces like a template field (``"{times}"``);
 * literals: numbers, strings, ``true``/``false``/``null`` (also ``True``/``False``/``None``),
   lists ``[1, 2]``;
 * variables and dotted paths into mappings: ``score``, ``perception.gaze.contact``,
@@ -111,6 +112,13 @@ class Expression:
         if len(text) > MAX_EXPRESSION_CHARS:
             raise ExpressionError(f"expression longer than {MAX_EXPRESSION_CHARS} characters")
         lead = len(source) - len(source.lstrip())
+        if text.startswith("{") and text.endswith("}") and text.count("{") == 1 and text.count("}") == 1:
+            # "{times}" where an expression is expected: accept the template-style spelling
+            inner = text[1:-1]
+            lead += 1 + len(inner) - len(inner.lstrip())
+            text = inner.strip()
+            if not text:
+                raise ExpressionError("empty expression")
         try:
             tree = ast.parse(text, mode="eval").body
         except SyntaxError as exc:
@@ -125,6 +133,9 @@ class Expression:
         """Every variable reference, in source order (function names excluded)."""
         refs: list[Reference] = []
         lead = len(self.source) - len(self.source.lstrip())
+        if self.source.strip().startswith("{"):
+            inner = self.source.strip()[1:]
+            lead += 1 + len(inner) - len(inner.lstrip())
         _collect(self.tree, refs, lead)
         return sorted(refs, key=lambda r: r.offset)
 

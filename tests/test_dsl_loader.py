@@ -8,8 +8,8 @@ from typing import Any
 
 import jsonschema
 import pytest
-
 from cli_helpers import hri as main
+
 from framework.cli.schema_cmd import build_schema, static_schema
 from framework.conditions import Expression, ExpressionError
 from framework.errors import ValidationError
@@ -90,7 +90,8 @@ def test_bare_decide_and_shorthands(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("source,env,value", [
-    ("perception.emotion.happy > 0.3 and round < 6", {"perception": {"emotion": {"happy": 0.5}}, "round": 2}, True),
+    ("perception.emotion.happy > 0.3 and round < "
+     "6", {"perception": {"emotion": {"happy": 0.5}}, "round": 2}, True),
     ("0 < x <= 1", {"x": 1}, True),
     ("name in ['a', 'b'] or not flag", {"name": "c", "flag": True}, False),
     ("len(items) * 2 + items[1] % 3", {"items": [5, 7]}, 5),

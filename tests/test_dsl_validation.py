@@ -6,8 +6,8 @@ import time
 from pathlib import Path
 
 import pytest
-
 from cli_helpers import hri as main
+
 from framework.errors import ValidationError
 from framework.script_loader import load_script
 from framework.validation import validate_file
@@ -19,7 +19,8 @@ ADAPTIVE = ("nothing, louder, quieter, gesture_normal, gesture_calm, gesture_viv
             "pitch_higher, pitch_lower, movements_on, movements_off, gaze_on, gaze_off")
 
 EXPECTED: dict[str, list[str]] = {
-    "yaml_syntax.yaml": ["yaml_syntax.yaml:5:11: YAML syntax error: expected <block end>, but found '<scalar>'"],
+    "yaml_syntax.yaml": ["yaml_syntax.yaml:5:11: YAML syntax error: expected <block end>, but found "
+                         "'<scalar>'"],
     "unknown_action.yaml": [
         "unknown_action.yaml:5:9: unknown action 'wave_hand' (registered: {ACTIONS}; see 'hri actions')",
         f"unknown_action.yaml:8:26: unknown adaptive action 'lauder'; did you mean 'louder'? "
@@ -49,7 +50,8 @@ EXPECTED: dict[str, list[str]] = {
         "undefined_variable.yaml:8:10: undefined variable 'scroe'; did you mean 'score'?",
         "undefined_variable.yaml:8:24: unknown emotion 'hapy' in perception.emotion; did you mean 'happy'? "
         "(one of: angry, disgust, fear, happy, sad, surprise, neutral)",
-        "undefined_variable.yaml:10:16: 'event' is only available in handlers and in wait_for 'where' conditions",
+        "undefined_variable.yaml:10:16: 'event' is only available in handlers and in wait_for 'where' "
+        "conditions",
         "undefined_variable.yaml:14:25: 'loop' has no key 'idx' (keys: index, index0, length, first, last)",
         "undefined_variable.yaml:15:12: undefined variable 'letter'",
     ],
@@ -69,7 +71,8 @@ EXPECTED: dict[str, list[str]] = {
         "wrong_types.yaml:5:14: 'timeout' must be a number of seconds, got string 'ten'",
         "wrong_types.yaml:6:5: unknown key 'timout' in ask step (allowed: name, timeout, on_timeout); "
         "did you mean 'timeout'?",
-        "wrong_types.yaml:7:5: unknown step kind 'sya' (expected one of: say, ask, wait, wait_for, decide, do, "
+        "wrong_types.yaml:7:5: unknown step kind 'sya' (expected one of: say, ask, wait, wait_for, "
+        "decide, do, "
         "set, if, loop, repeat, while, run, include, log); did you mean 'say'?",
         "wrong_types.yaml:9:5: step has several kinds (say, ask): write one step per list item",
         "wrong_types.yaml:10:10: 'set' must be a mapping of variable: value, got list",
@@ -78,12 +81,14 @@ EXPECTED: dict[str, list[str]] = {
         "wrong_types.yaml:15:17: unclosed '{' in template (write '{{' for a literal brace)",
     ],
     "recursion.yaml": [
-        "recursion.yaml:7:12: sub-activity 'ping' calls itself (ping -> pong -> ping); recursion is not allowed",
+        "recursion.yaml:7:12: sub-activity 'ping' calls itself (ping -> pong -> ping); recursion is not "
+        "allowed",
         "recursion.yaml:17:9: 'ask' steps are not allowed in parallel handlers (rounds and decisions belong "
         "to the main flow; use mode: interrupt)",
         "recursion.yaml:20:5: run greet: missing argument 'who' (write with: {who: ...})",
         "recursion.yaml:22:24: sub-activity 'greet' has no parameter 'whom' (parameters: who)",
-        "recursion.yaml:23:10: unknown sub-activity 'grete'; did you mean 'greet'? (defined: ping, pong, greet)",
+        "recursion.yaml:23:10: unknown sub-activity 'grete'; did you mean 'greet'? (defined: ping, "
+        "pong, greet)",
         "recursion.yaml:24:11: cannot assign built-in variable 'round'",
     ],
 }

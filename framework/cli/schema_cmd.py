@@ -64,7 +64,8 @@ def _cmd(args: argparse.Namespace) -> int:
 
 
 def register(subparsers: Any) -> None:
-    p = subparsers.add_parser("schema", help="print the JSON Schema of activity scripts (editor autocompletion)",
+    p = subparsers.add_parser("schema", help="print the JSON Schema of activity scripts (editor "
+                                             "autocompletion)",
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--actions", action="append", metavar="MODULE",
                    help="import a module or .py file that registers custom actions (repeatable)")
