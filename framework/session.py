@@ -238,6 +238,7 @@ class Session:
         self.clock: Clock | None = None
         self._talks_task: asyncio.Task[None] | None = None
         self._planner: Any = None
+        self.user: SimulatedUser | None = None
 
     def prepare(self) -> Any:
         """Load plugins and the script (raises ValidationError / ConfigError before anything runs)."""
@@ -250,7 +251,10 @@ class Session:
         load_action_modules(cfg.actions_modules)
         from framework.script_loader import load_script
 
-        return load_script(cfg.script)
+        script = load_script(cfg.script)
+        decision_factory(cfg.decision)
+        self.user = make_user(cfg.persona, cfg.individual, cfg.seed)  # a bad persona fails before the run
+        return script
 
     def run(self) -> SessionResult:
         script = self.prepare()
@@ -287,13 +291,6 @@ class Session:
         cfg = self.config
         loop = asyncio.get_running_loop()
         installed: list[signal.Signals] = []
-        if sys.platform != "win32":
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                try:
-                    loop.add_signal_handler(sig, self._on_signal)
-                    installed.append(sig)
-                except (ValueError, RuntimeError, NotImplementedError):  # not the main thread
-                    pass
         transport = make_transport(cfg.broker)
         origin = "local" if cfg.broker is None else f"hri-run-{os.getpid()}"
         bus = EventBus(clock, transport, origin=origin)
@@ -310,8 +307,8 @@ class Session:
         try:
             await bus.start()
             person = person_id(cfg.persona, cfg.individual)
-            user = make_user(cfg.persona, cfg.individual, cfg.seed)
-            robot = SimulatedPepper(user)
+            assert self.user is not None, "prepare() builds the user"
+            robot = SimulatedPepper(self.user)
             await robot.setup(bus, clock)
             decision = make_decision_module(cfg.decision, seed=cfg.seed, bus=bus, clock=clock, person=person,
                                             options=cfg.decision_options)
@@ -319,6 +316,9 @@ class Session:
             bus.publish_nowait(LogMessage(message=f"session: {Path(cfg.script).name}, seed {cfg.seed}, "
                                                   f"decision {cfg.decision}, person {person}, "
                                                   f"{cfg.talks} talk(s)"))
+            # from here on Ctrl-C stops the talk cleanly; before (e.g. while a decision module
+            # trains its model synchronously in setup) it raises KeyboardInterrupt at once
+            installed = self._install_signal_handlers(loop)
             self._talks_task = loop.create_task(self._talks(script, bus, clock, robot, decision, person))
             try:
                 await self._talks_task
@@ -340,6 +340,18 @@ class Session:
             await bus.stop()
             if self.writer is not None:
                 self.writer.close()
+
+    def _install_signal_handlers(self, loop: asyncio.AbstractEventLoop) -> list[signal.Signals]:
+        installed: list[signal.Signals] = []
+        if sys.platform == "win32":
+            return installed
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            try:
+                loop.add_signal_handler(sig, self._on_signal)
+                installed.append(sig)
+            except (ValueError, RuntimeError, NotImplementedError):  # not the main thread
+                pass
+        return installed
 
     async def _talks(self, script: Any, bus: EventBus, clock: Clock, robot: Any, decision: DecisionModule,
                      person: str) -> None:
