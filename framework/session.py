@@ -35,7 +35,7 @@ import random
 import signal
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -355,11 +355,18 @@ class Session:
 
     async def _talks(self, script: Any, bus: EventBus, clock: Clock, robot: Any, decision: DecisionModule,
                      person: str) -> None:
-        from framework.planner import Planner
-
         cfg = self.config
         rng = random.Random(f"gaze-strategy:{cfg.seed}")
         fixed = cfg.gaze_strategy or script_gaze_strategy(script)
+        with _talk_progress(cfg) as advance:
+            await self._run_talks(script, bus, clock, robot, decision, person, rng, fixed, advance)
+
+    async def _run_talks(self, script: Any, bus: EventBus, clock: Clock, robot: Any, decision: DecisionModule,
+                         person: str, rng: random.Random, fixed: str | None,
+                         advance: Callable[[], None]) -> None:
+        from framework.planner import Planner
+
+        cfg = self.config
         for talk in range(cfg.talks):
             drawn = rng.choice(GAZE_STRATEGIES)  # drawn every talk, so a fixed one keeps the sequence
             strategy = fixed or drawn
@@ -380,6 +387,28 @@ class Session:
             if self.interrupted or result.status != "completed":
                 break
             await decision.end_talk(talk)
+            advance()
+
+
+@contextlib.contextmanager
+def _talk_progress(cfg: SessionConfig) -> Iterator[Callable[[], None]]:
+    """A progress bar over the talks on stderr, for quiet multi-talk runs in a terminal."""
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    console = Console(stderr=True)
+    if cfg.transcript or cfg.talks < 2 or not console.is_terminal:
+        yield lambda: None
+        return
+    with Progress(TextColumn("talks"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                  console=console, auto_refresh=False, transient=True) as progress:
+        task = progress.add_task("talks", total=cfg.talks)
+
+        def advance() -> None:
+            progress.advance(task)
+            progress.refresh()
+
+        yield advance
 
 
 def run_session(config: SessionConfig) -> SessionResult:
