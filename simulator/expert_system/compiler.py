@@ -70,8 +70,9 @@ def compile_rules(rf: RuleFile, name: str, actions: dict[int, Action]) -> tuple[
 
 
 def _compile_rule(r: Rule, action: Action) -> None:
-    items: list[Any] = [pri(r.priority)]
+    # The stage marker comes first: durable_rules checks a none() when the join reaches it, so
+    # the rest of the join must only be evaluated once the level's marker is asserted.
+    items: list[Any] = [pri(r.priority), (m.kind == STAGE_KIND) & (m.level == r.priority)]
     for p in r.patterns:
         items.append(none(pattern_expr(p)) if p.negated else pattern_expr(p))
-    items.append((m.kind == STAGE_KIND) & (m.level == r.priority))
     when_all(*items)(action)
