@@ -91,11 +91,15 @@ DEFAULT_QOS_RULES: tuple[tuple[str, int], ...] = (
     ("#", 0),
 )
 
+_NOT_AUTH = "not authorised: wrong user name or password, or this user may not connect"
+_BAD_LOGIN = "bad user name or password"
+#: CONNACK refusals (MQTT 3.1.1 return codes and MQTT 5 reason codes). Mosquitto answers a wrong
+#: password with "not authorised" in both protocol versions.
 _CONNACK_REASONS = {
-    4: "bad user name or password",
-    5: "not authorised",
-    134: "bad user name or password",
-    135: "not authorised",
+    4: _BAD_LOGIN,
+    5: _NOT_AUTH,
+    134: _BAD_LOGIN,
+    135: _NOT_AUTH,
     133: "client identifier not valid",
     136: "server unavailable",
     137: "server busy",
@@ -243,7 +247,7 @@ class MqttTransport(Transport):
         code = getattr(rc, "value", rc)
         if isinstance(exc, aiomqtt.MqttCodeError) and isinstance(code, int) and code in _CONNACK_REASONS:
             why = _CONNACK_REASONS[code]
-            hint = " (check the user name and password in the broker URL)" if "password" in why else ""
+            hint = " (check mqtt://USER:PASSWORD@host in the broker URL)" if "password" in why else ""
             return f"the broker refused the connection: {why}{hint}"
         text = str(exc)
         low = text.lower()

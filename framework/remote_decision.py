@@ -12,7 +12,9 @@ the transcript and the event log show. The interview never hangs on the network.
 
 Feedback and end-of-talk are forwarded the same way (acknowledged requests with ids, so the
 service's per-client adaptation works remotely); they are also given to the fallback module, so
-an adaptive local fallback stays current.
+an adaptive local fallback stays current. While the service is not answering (the last decision
+fell back), they get one short attempt (``retry_s``) instead of their full deadline, so a dead
+service does not slow the interview down.
 
 Deadlines are **wall seconds**, whatever the clock's speed: the network does not run faster
 when the simulation does. They are awaited through the clock (``clock.timeout``), scaled by a
@@ -274,10 +276,16 @@ class RemoteDecision(DecisionModule):
             plan=local.plan,
         )
 
+    def _ack_deadline(self, deadline_s: float) -> float:
+        """While the service is not answering, acknowledgements get one short attempt only."""
+        return min(deadline_s, self.retry_s) if self._degraded else deadline_s
+
     async def feedback(self, feedback: Feedback) -> None:
         if self._fallback is not None:
             await self._fallback.feedback(feedback)
-        reply, _ = await self._call("feedback", encode_feedback(feedback), self.feedback_deadline_s)
+        reply, _ = await self._call(
+            "feedback", encode_feedback(feedback), self._ack_deadline(self.feedback_deadline_s)
+        )
         if reply is None or reply.error:
             self.stats["unacknowledged"] += 1
             log.warning(
@@ -289,10 +297,11 @@ class RemoteDecision(DecisionModule):
     async def end_talk(self, talk: int) -> None:
         if self._fallback is not None:
             await self._fallback.end_talk(talk)
-        reply, _ = await self._call("end_talk", {"talk": talk}, self.end_talk_deadline_s)
+        deadline = self._ack_deadline(self.end_talk_deadline_s)
+        reply, _ = await self._call("end_talk", {"talk": talk}, deadline)
         if reply is None or reply.error:
             self.stats["unacknowledged"] += 1
-            msg = reply.error if reply else f"no answer within {self.end_talk_deadline_s:g} s"
+            msg = reply.error if reply else f"no answer within {deadline:g} s"
             self.bus.publish_nowait(
                 LogMessage(
                     level="warning",
