@@ -43,14 +43,14 @@ handlers:
 steps:
   - say: "Hello {candidate}, and welcome to {company}. I am Pepper, and I will conduct your interview today."
   - ask: "Before we begin, how are you feeling today?"        # round 0
-    timeout: 60
+    timeout: 90
   - say: "Thank you. I will now ask you twelve questions. Take your time with each answer."
   - loop: questions
     as: question
     steps:
       - decide:                                               # one decision before each question
       - ask: "{question}"                                     # rounds 1..12
-        timeout: 60
+        timeout: 90
         on_timeout:
           - say: "Let us move on to the next question."
   - say: >-

@@ -24,7 +24,10 @@ handlers:
     steps:
       - set:
           questions_answered: {expr: "questions_answered + 1"}
-      - say: "You asked: {event.text} That is a great question; our staff at the desk can tell you much more."
+      - if: "event.text != ''"          # speech recognition may not have caught the words
+        then:
+          - say: "You asked: {event.text}"
+      - say: "That is a great question; our staff at the desk can tell you much more."
   - name: visitor_looks_away
     on: gaze_sample
     mode: parallel             # alongside the main flow: a quick gesture, no speech
@@ -58,7 +61,7 @@ steps:
       - log: "no face seen within 30 s; greeting anyway"
   - say: "Welcome to the {museum}! I am Pepper, your guide today."
   - ask: "Is this your first visit here?"
-    timeout: 45
+    timeout: 90
   - loop: exhibits
     as: exhibit
     steps:
@@ -67,7 +70,7 @@ steps:
           exhibit: "{exhibit}"
       - decide:
       - ask: "Would you like to hear more about {exhibit.title}?"
-        timeout: 30
+        timeout: 90
         on_timeout:
           - say: "No problem, let us move on."
       - if: "perception.emotion.happy > 0.3 or perception.gaze.contact > 0.6"

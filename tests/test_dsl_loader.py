@@ -31,7 +31,7 @@ def test_job_interview_structure() -> None:
     assert [type(x) for x in loop.steps] == [DecideStep, AskStep]
     assert loop.var == "question" and str(loop.over) == "questions"
     ask = loop.steps[1]
-    assert isinstance(ask, AskStep) and ask.timeout == 60 and ask.loc.line > 1
+    assert isinstance(ask, AskStep) and ask.timeout == 90 and ask.loc.line > 1
     assert ask.loc.file.endswith("job_interview.yaml")
     [h] = s.handlers
     assert h.events == ("question_detected",) and h.mode == "interrupt"
