@@ -128,6 +128,11 @@ class _Checker:
     # -- entry
     def check(self) -> list[Problem]:
         for s in self._scripts():
+            if s.source is not None and isinstance(s.source.data, dict):
+                for k in s.source.data.get("variables", {}) or {}:
+                    if k in BUILTIN_VARIABLES or k in ("loop", "event"):
+                        self.add(s, ("variables", k), f"variable name '{k}' is reserved for a built-in",
+                                 key=True)
             self.steps(s.steps, _Ctx(s))
         for h in self.root.handlers:
             self.handler(h)

@@ -168,3 +168,12 @@ def test_cli_validate_missing_file_and_tree(capsys: pytest.CaptureFixture[str], 
     assert main(["validate", "--tree", str(SCRIPTS / "quiz.yaml")]) == 0
     out = capsys.readouterr().out
     assert "loop over quiz as item" in out and "decide among nothing, louder, quieter" in out
+
+
+def test_reserved_variable_names_and_braced_expressions(tmp_path: Path) -> None:
+    f = tmp_path / "s.yaml"
+    f.write_text('version: "1"\nname: s\nvariables:\n  round: 1\n  times: 2\n'
+                 'steps:\n  - repeat: "{tims}"\n    steps: []\n')
+    assert _shown(validate_file(str(f))) == [
+        "s.yaml:4:3: variable name 'round' is reserved for a built-in",
+        "s.yaml:7:15: undefined variable 'tims'; did you mean 'times'?"]
