@@ -99,6 +99,8 @@ def _collect(messages: Sequence[Message], talk: int | None) -> _Timeline:
             elif ev.name == "gesture":
                 tl.gestures.append((t, str(ev.params.get("name", "gesture"))))
         elif isinstance(ev, RobotStateChanged):
+            if tl.states and tl.states[-1][0] == t:
+                tl.states.pop()  # several changes at one instant: only the last one is visible
             tl.states.append((t, dict(ev.state)))
         elif isinstance(ev, RoundStarted):
             round_start[ev.round] = t
@@ -150,7 +152,7 @@ def draw_timeline(messages: Sequence[Message], out: Path | str, *, title: str | 
     ax_act.set_yticklabels(["robot", "user", "actions"])
     ax_act.set_ylim(0.4, 3.6)
     ax_act.legend(loc="upper right", fontsize=7, ncol=5)
-    ax_act.set_title(title or "session timeline", loc="left")
+    fig.suptitle(title or "session timeline", x=0.01, ha="left", fontsize=11)
 
     # 2. expressive state
     for lane, (key, _label, pos) in enumerate(_STATE_LANES):
