@@ -87,6 +87,9 @@ class Registry(Generic[T]):
                     f"{type(exc).__name__}: {exc}") from None
 
 
+_LOADED_FILES: set[str] = set()
+
+
 def load_module(spec: str) -> None:
     """Import ``spec``: a dotted module name or a path to a ``.py`` file (plugins register)."""
     try:
@@ -94,6 +97,9 @@ def load_module(spec: str) -> None:
             path = Path(spec)
             if not path.is_file():
                 raise ConfigError(f"{spec}: no such Python file")
+            resolved = str(path.resolve())
+            if resolved in _LOADED_FILES:
+                return  # already imported: its plugins are registered
             name = f"hri_plugin_{path.stem}"
             mod_spec = importlib.util.spec_from_file_location(name, path)
             if mod_spec is None or mod_spec.loader is None:
@@ -101,6 +107,7 @@ def load_module(spec: str) -> None:
             module = importlib.util.module_from_spec(mod_spec)
             sys.modules[name] = module
             mod_spec.loader.exec_module(module)
+            _LOADED_FILES.add(resolved)
         else:
             importlib.import_module(spec)
     except ConfigError:

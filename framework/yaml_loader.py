@@ -165,6 +165,42 @@ class _Builder:
         return None  # pragma: no cover - yaml has no other node kinds
 
 
+def _expanded_size(node: Node, memo: dict[int, int]) -> int:
+    """Number of nodes after alias expansion, computed over shared nodes only once."""
+    key = id(node)
+    if key in memo:
+        return memo[key]
+    memo[key] = 1  # guards against (impossible in YAML 1.1 composer) cycles
+    size = 1
+    if isinstance(node, SequenceNode):
+        for child in node.value:
+            size += _expanded_size(child, memo)
+    elif isinstance(node, MappingNode):
+        for k, v in node.value:
+            size += _expanded_size(k, memo) + _expanded_size(v, memo)
+    memo[key] = size
+    return size
+
+
+def _children(node: Node) -> list[Node]:
+    if isinstance(node, SequenceNode):
+        return list(node.value)
+    if isinstance(node, MappingNode):
+        return [n for kv in node.value for n in kv]
+    return []
+
+
+def _where_limit_crossed(node: Node, memo: dict[int, int], budget: int) -> Node:
+    """The node, in document order, at which the expanded size first exceeds ``budget``."""
+    budget -= 1
+    for child in _children(node):
+        size = memo.get(id(child), 1)
+        if size > budget:
+            return _where_limit_crossed(child, memo, budget) if size > 1 and budget > 0 else child
+        budget -= size
+    return node
+
+
 def load_yaml_text(text: str, file: str = "<string>") -> LoadedYaml:
     """Load YAML text safely; raise :class:`ValidationError` with positions on any problem."""
     out = LoadedYaml(file=file, data=None)
@@ -176,6 +212,12 @@ def load_yaml_text(text: str, file: str = "<string>") -> LoadedYaml:
         node = loader.get_single_node()
         if node is None:
             raise ValidationError([Problem(file, 1, 1, "file is empty: expected a YAML mapping")])
+        memo: dict[int, int] = {}
+        if _expanded_size(node, memo) > MAX_NODES:
+            line, col = _pos(_where_limit_crossed(node, memo, MAX_NODES))
+            raise _Abort(Problem(file, line, col,
+                                 f"document expands to more than {MAX_NODES} nodes "
+                                 "(alias expansion); refusing to load"))
         builder = _Builder(loader, out)
         out.data = builder.build(node, ())
         if builder.problems:
