@@ -12,7 +12,9 @@ Evaluation of a sample:
 durable_rules' traps (SPEC section 5) are handled here:
 
 * at most 1024 live sessions per ruleset: every sample uses the same session id, and the
-  session is deleted after the sample, also after errors, so memory stays bounded;
+  session is deleted after the sample, also after errors, so memory stays bounded (and the
+  a session in which no rule fired first runs a hidden no-op closing rule: ``delete_state``
+  on a session in which no rule action ran crashes durable_rules 2.0.28 with a segfault);
 * one registration per ruleset name per Host: each engine has its own private ``Host``
   (with durable's background dispatch timers disabled: everything runs synchronously);
 * exceptions inside rule actions are swallowed by durable_rules: every action is wrapped, an
@@ -34,7 +36,7 @@ from durable import engine as durable_engine
 from framework.errors import RuleError
 from framework.features import RoundObservation
 from framework.robot import ExpressiveState
-from simulator.expert_system.compiler import STAGE_KIND, compile_rules
+from simulator.expert_system.compiler import CLOSE_KIND, STAGE_KIND, compile_rules
 from simulator.expert_system.facts import BASE_FACTS, sample_fields, share_facts
 from simulator.expert_system.language import Rule, RuleFile, load_rules
 
@@ -206,10 +208,11 @@ class RuleEngine:
                 if self._labels:
                     break
         finally:
-            try:
-                rs.delete_state(_SID)
-            except Exception:  # noqa: BLE001 - nothing to delete
-                pass
+            # durable_rules 2.0.28 crashes (segfault / abort) in delete_state for a session in
+            # which no rule action ran: run the no-op closing rule first in that case.
+            if not self._fired:
+                self._assert({"sid": _SID, "kind": CLOSE_KIND})
+            rs.delete_state(_SID)
         self.samples += 1
         self.firings += len(self._fired)
         if not self._labels:
