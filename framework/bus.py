@@ -35,7 +35,7 @@ from collections.abc import AsyncIterator, Awaitable, Callable
 from enum import StrEnum
 from typing import Any
 
-from framework.clock import Clock, VirtualClock
+from framework.clock import Clock, WallClock
 from framework.events import ErrorEvent, Event, Message, OverflowEvent
 from framework.topics import matches, validate_pattern
 from framework.transport import InProcessTransport, Transport
@@ -162,7 +162,9 @@ class EventBus:
 
     def __init__(self, clock: Clock | None = None, transport: Transport | None = None,
                  origin: str = "local") -> None:
-        self.clock: Clock = clock or VirtualClock()
+        # Without an explicit clock, stamp messages with the running loop's time: under a
+        # VirtualClock's loop that is virtual time, under asyncio.run it is wall time.
+        self.clock: Clock = clock or WallClock()
         self.transport: Transport = transport or InProcessTransport()
         self.origin = origin
         self._subs: list[Subscription] = []

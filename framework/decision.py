@@ -14,6 +14,7 @@ group, exactly like actions.
 
 from __future__ import annotations
 
+import asyncio
 import random
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
@@ -180,10 +181,9 @@ def decide_now(module: DecisionModule, context: DecisionContext) -> Decision:
     try:
         coro.send(None)
     except StopIteration as stop:
-        return stop.value  # type: ignore[no-any-return]
+        result: Decision = stop.value
+        return result
     coro.close()
-    import asyncio
-
     loop = asyncio.new_event_loop()
     try:
         return loop.run_until_complete(module.decide(context))
