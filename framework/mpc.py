@@ -194,6 +194,32 @@ def plan(model: UserModel, state: np.ndarray, candidates: Sequence[str], *, hori
                 first_proba, rows, calls)
 
 
+def context_from_state(state: np.ndarray, *, round: int = 0, talk: int = 0,
+                       candidates: tuple[str, ...] = ADAPTIVE_ACTIONS) -> DecisionContext:
+    """A decision context whose ``state`` is the given 37-column row (e.g. a dataset sample's
+    "before" part): for benchmarks and offline evaluation of decision modules."""
+    from framework.events import EMOTIONS, GAZE_DIRECTIONS
+    from framework.features import STATE_NAMES, TRIGGERED_EVENTS, RoundObservation
+    from framework.transition_model import decode_robot
+
+    s = np.asarray(state, dtype=np.float64).reshape(-1)
+    col = {n: float(v) for n, v in zip(STATE_NAMES, s, strict=True)}
+    obs = RoundObservation(
+        time_from_last_question=col["time_from_last_question"],
+        number_of_question_asked=int(round_half(col["number_of_question_asked"])),
+        time_from_last_event=col["time_from_last_event"],
+        silence_detected=int(round_half(col["silence_detected"])),
+        user_speech_time=col["user_speech_time"],
+        emotions={e: col[f"emotion_{e}"] for e in EMOTIONS},
+        gaze={g: col[f"gaze_looking_on_{g}"] for g in GAZE_DIRECTIONS},
+        triggered={t: int(round_half(col[f"triggered_events_{t}"])) for t in TRIGGERED_EVENTS})
+    return DecisionContext(obs, decode_robot(s), candidates=candidates, talk=talk, round=round)
+
+
+def round_half(x: float) -> float:
+    return float(np.floor(x + 0.5))
+
+
 def label_from_reward(reward: float, threshold: float) -> str:
     """The reaction label implied by an Eq.-1 reward (used where no judge labels exist)."""
     if reward > threshold:

@@ -23,7 +23,6 @@ JSON (``hri train`` puts it in the model file's metadata, so a model file is sel
 
 from __future__ import annotations
 
-from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -68,20 +67,50 @@ def encode_robot(robot: ExpressiveState) -> np.ndarray:
     return state_vector(RoundObservation(), robot)[ROBOT_COLS]
 
 
-@lru_cache(maxsize=4096)
-def _robot_after(robot_cols: bytes, action: int) -> np.ndarray:
-    full = np.zeros(N_STATE)
-    full[ROBOT_COLS] = np.frombuffer(robot_cols, dtype=np.float64)
-    return encode_robot(decode_robot(full).apply(ADAPTIVE_ACTIONS[action]))
+def _robot_tables() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every robot state (972) by id: its columns, and the id after each action."""
+    import itertools
+
+    states = [ExpressiveState(volume=v, speech_rate=r, pitch=p, gesture_style=g, movements=m, gaze=z,
+                              gaze_strategy=st)
+              for v, r, p, g, m, z, st in itertools.product(LEVELS, LEVELS, LEVELS, GESTURE_STYLES,
+                                                           (False, True), (False, True), GAZE_STRATEGIES)]
+    index = {st: i for i, st in enumerate(states)}
+    cols = np.array([encode_robot(st) for st in states])
+    nxt = np.array([[index[st.apply(a)] for a in ADAPTIVE_ACTIONS] for st in states], dtype=np.int64)
+    # id = mixed-radix number over the one-hot groups (in ROBOT_COLS order)
+    radix = np.array([3, 3, 3, 3, 2, 2, 3])
+    weights = np.cumprod(np.concatenate([[1], radix[::-1][:-1]]))[::-1]
+    return cols, nxt, weights
+
+
+_TABLES: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+
+def _group_codes(robot_cols: np.ndarray) -> np.ndarray:
+    """Per row, the level index of each robot group, in itertools.product order above."""
+    names = [STATE_NAMES[c] for c in ROBOT_COLS]
+
+    def idx(prefix: str) -> list[int]:
+        return [i for i, n in enumerate(names) if n.startswith(prefix)]
+
+    groups = [idx("robot_state_volume_"), idx("robot_state_speech_rate_"), idx("robot_state_pitch_"),
+              idx("robot_state_gesture_")]
+    codes = [np.argmax(robot_cols[:, g], axis=1) for g in groups]
+    codes.append((robot_cols[:, names.index("robot_state_movements_on")] > 0.5).astype(np.int64))
+    codes.append((robot_cols[:, names.index("robot_state_gaze_on")] > 0.5).astype(np.int64))
+    codes.append(np.argmax(robot_cols[:, idx("robot_gaze_strategy_")], axis=1))
+    return np.stack(codes, axis=1)
 
 
 def apply_robot_actions(states: np.ndarray, actions: np.ndarray) -> np.ndarray:
     """The robot columns after each row's action (deterministic, from ExpressiveState.apply)."""
-    out = np.empty((states.shape[0], len(ROBOT_COLS)))
-    rc = np.ascontiguousarray(states[:, ROBOT_COLS])
-    for i in range(states.shape[0]):
-        out[i] = _robot_after(rc[i].tobytes(), int(actions[i]))
-    return out
+    global _TABLES
+    if _TABLES is None:
+        _TABLES = _robot_tables()
+    cols, nxt, weights = _TABLES
+    ids = _group_codes(states[:, ROBOT_COLS]) @ weights
+    return np.asarray(cols[nxt[ids, np.asarray(actions, dtype=np.int64)]])
 
 
 def design_matrix(states: np.ndarray, actions: np.ndarray) -> np.ndarray:
@@ -145,7 +174,7 @@ class TransitionModel:
             raise RuntimeError("TransitionModel is not fitted")
         states = np.asarray(states, dtype=np.float64).reshape(-1, N_STATE)
         actions = np.asarray(actions).reshape(-1)
-        raw = design_matrix(states, actions) @ self.coef_
+        raw = self._raw(states, actions.astype(np.int64))
         nxt = states.copy()
         k_e, k_g = len(EMOTION_COLS), len(GAZE_COLS)
         for cols, block in ((EMOTION_COLS, raw[:, :k_e]), (GAZE_COLS, raw[:, k_e:k_e + k_g])):
@@ -160,6 +189,25 @@ class TransitionModel:
         nxt[:, OTHER_USER_COLS] = np.clip(others, lows, highs)
         nxt[:, ROBOT_COLS] = apply_robot_actions(states, actions)
         return nxt
+
+    def _raw(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """``design_matrix(states, actions) @ coef_`` without building the wide matrix: the
+        action-crossed blocks are gathered per row (no multi-threaded BLAS on tiny inputs)."""
+        assert self.coef_ is not None
+        if getattr(self, "_split_for", None) is not self.coef_:
+            c = self.coef_
+            n_r, n_s = len(ROBOT_COLS), len(SHARE_COLS)
+            i = 1 + N_STATE
+            self._w0 = c[: i]
+            self._wa = c[i: i + N_ACTIONS]
+            cr = c[i + N_ACTIONS: i + N_ACTIONS + N_ACTIONS * n_r].reshape(N_ACTIONS, n_r, -1)
+            cs = c[i + N_ACTIONS + N_ACTIONS * n_r:].reshape(N_ACTIONS, n_s, -1)
+            self._wx = np.concatenate([cr, cs], axis=1)  # (actions, robot+shares, targets)
+            self._cross_cols = np.concatenate([ROBOT_COLS, SHARE_COLS])
+            self._split_for = self.coef_
+        out = np.einsum("ij,jk->ik", states, self._w0[1:]) + self._w0[0] + self._wa[actions]
+        out += np.einsum("ij,ijk->ik", states[:, self._cross_cols], self._wx[actions])
+        return np.asarray(out)
 
     def to_dict(self) -> dict[str, Any]:
         if self.coef_ is None:

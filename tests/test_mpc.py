@@ -96,7 +96,8 @@ def test_candidate_subsets_and_other_costs(trained: Any) -> None:
     d = decide_now(MPCDecision(model=model, cost="reward", transition=tm), ctx)
     assert d.action in ADAPTIVE_ACTIONS and len(d.scores) == 14
     custom = decide_now(MPCDecision(model=model, cost=lambda p, s, n, r: -p[:, 0]), ctx)  # least bad
-    assert custom.action == ADAPTIVE_ACTIONS[int(np.argmin(model.predict_proba(candidate_matrix(ctx.state))[:, 0]))]
+    bad = model.predict_proba(candidate_matrix(ctx.state))[:, 0]
+    assert custom.action == ADAPTIVE_ACTIONS[int(np.argmin(bad))]
 
 
 def _brute_force(model: UserModel, tm: TransitionModel, state: np.ndarray, cands: tuple[str, ...],
@@ -164,7 +165,8 @@ def test_eq1_by_hand() -> None:
     sad = RoundObservation(emotions={"sad": 0.6, "angry": 0.4}, gaze={"right": 1.0})
     fb2 = Feedback(ctx, "faster", sad, reward=0.0)
     expected = (-2.5 * 0.6 - 6.75 * 0.4 - 4.0) + (-3.625 - 4.0)
-    assert MPCDecision(model=model, reward=RewardFunction()).apply_user_feedback(fb2) == pytest.approx(expected)
+    got = MPCDecision(model=model, reward=RewardFunction()).apply_user_feedback(fb2)
+    assert got == pytest.approx(expected)
 
 
 def test_decide_never_suspends_and_registry_kwargs(trained: Any, tmp_path: Any) -> None:

@@ -175,7 +175,8 @@ class LightGBMModel(UserModel):
 
     Deterministic for a given ``seed`` and ``n_jobs`` (``deterministic=True``,
     ``force_col_wise=True``). ``n_jobs`` defaults to 1: on a busy 2-core machine OpenMP's
-    threads made training ten times slower (``n_jobs=0`` uses every core). Always trained as a 3-class model, so a class absent from the
+    threads made training ten times slower (``n_jobs=0`` uses every core). Always trained as a
+    3-class model, so a class absent from the
     training data still has its column.
     """
 

@@ -1,0 +1,173 @@
+"""Decision-time and retraining benchmark of the MPC over every user model (the paper's Fig. 6).
+
+Full run: the base dataset and LightGBM model from the default cache
+(:func:`framework.model_cache.ensure_default_model`, 3000 simulated talks), every other model
+trained with the paper's hyper-parameters on the same 75% split; 3,600 decision states (the
+held-out rows' "before" parts, 300 talks x 12 rounds). For every state, every model decides in
+turn (side by side, so machine noise hits all models alike); AdaBoost and KNN (30-110 ms per
+decision) on every 12th state only, to keep the run within minutes.
+
+Figures: ``decision_ms_median_<model>`` / ``decision_ms_p99_<model>`` (H=1, one batched call),
+``decision_ms_median`` / ``decision_ms_p99`` (LightGBM), ``decision_speedup_lgbm_vs_rf``,
+``decision_ms_median_per_action`` and ``decision_speedup_batched_vs_per_action`` (LightGBM:
+one call for 14 candidates vs the paper's loop of one call per action),
+``decision_ms_median_h3`` (beam search), ``decision_ms_h3_exhaustive`` (full enumeration of
+2,744 sequences, a few states), ``h3_beam_agreement`` (share of states where the beam chose
+the exhaustive search's first action), ``retrain_s_lgbm`` / ``retrain_s_rf`` (600 new + 2,000
+bootstrapped rows, as between talks).
+
+``--quick``: 60 simulated talks, 360 decisions, 50-100 estimators, labelled by ``quick = 1``;
+its figures are not comparable with the targets.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from framework.adaptation import AdaptationConfig, Adapter
+from framework.dataset import Dataset, read_dataset
+from framework.decision import decide_now
+from framework.features import N_STATE, candidate_matrix
+from framework.mpc import MPCDecision, context_from_state, plan
+from framework.robot import ADAPTIVE_ACTIONS
+from framework.training import split_dataset, train_model
+from framework.transition_model import TransitionModel
+from framework.user_models import UserModel, load_model
+
+MODELS = ("random", "one_rule", "dt", "knn", "lgbm", "rf", "adaboost")
+QUICK_PARAMS: dict[str, dict[str, Any]] = {"rf": {"n_estimators": 50}, "adaboost": {"n_estimators": 100},
+                                           "lgbm": {"n_estimators": 100}}
+#: AdaBoost and KNN decide on every 12th state (300 of 3,600), the others on all of them.
+SLOW_EVERY = 12
+TARGETS = {"decision_ms_median": (1.0, "max"), "decision_speedup_lgbm_vs_rf": (4.0, "min"),
+           "decision_speedup_batched_vs_per_action": (5.0, "min"), "decision_ms_median_h3": (20.0, "max"),
+           "retrain_s_lgbm": (3.0, "max")}
+
+
+def _data(quick: bool) -> tuple[Dataset, UserModel | None]:
+    if quick:
+        from simulator.dataset_generation import generate_dataset
+
+        return generate_dataset(60, seed=0, workers=1, progress=False), None
+    from framework.model_cache import default_dataset_path, ensure_default_model
+
+    path = ensure_default_model(progress=True)
+    return read_dataset(default_dataset_path()), load_model(path).model
+
+
+def _per_action(model: UserModel, state: np.ndarray) -> str:
+    """The paper's loop: one prediction per candidate action."""
+    best, best_v = "", -np.inf
+    for i, a in enumerate(ADAPTIVE_ACTIONS):
+        row = np.append(state, float(i)).reshape(1, -1)
+        p = model.predict_proba(row)[0]
+        v = p[2] - p[0]
+        if v > best_v:
+            best, best_v = a, v
+    return best
+
+
+def _ms(ts: list[float]) -> tuple[float, float]:
+    a = np.asarray(ts) * 1e3
+    return float(np.median(a)), float(np.percentile(a, 99))
+
+
+def run(quick: bool = False) -> dict[str, float]:
+    ds, cached = _data(quick)
+    train, test = split_dataset(ds, seed=0)
+    train_ds = ds.subset(train)
+    n_dec = 360 if quick else 3600
+    states = ds.X[test, :N_STATE]
+    states = states[np.linspace(0, len(states) - 1, n_dec).astype(int)]
+    contexts = [context_from_state(s) for s in states]
+    models: dict[str, UserModel] = {}
+    train_s: dict[str, float] = {}
+    for name in MODELS:
+        if name == "lgbm" and cached is not None:
+            models[name] = cached
+            continue
+        t0 = time.perf_counter()
+        params = dict(QUICK_PARAMS.get(name, {}) if quick else {})
+        if name == "rf" and not quick:
+            params["n_jobs"] = 2  # training only; prediction of small batches uses one job
+        models[name] = train_model(train_ds, name, params, seed=0, test_size=None,
+                                   transition=False).model
+        train_s[name] = time.perf_counter() - t0
+    modules = {name: MPCDecision(model=m) for name, m in models.items()}
+    for mod in modules.values():
+        mod.prepare()
+    times: dict[str, list[float]] = {name: [] for name in modules}
+    per_action: list[float] = []
+    perf = time.perf_counter
+    slow = {"adaboost", "knn"}  # 30-110 ms per decision: every SLOW_EVERY-th state only
+    for k, ctx in enumerate(contexts):  # side by side: every model decides on the same state in turn
+        for name, mod in modules.items():
+            if name in slow and k % SLOW_EVERY:
+                continue
+            t0 = perf()
+            decide_now(mod, ctx)
+            times[name].append(perf() - t0)
+        t0 = perf()
+        _per_action(models["lgbm"], ctx.state)
+        per_action.append(perf() - t0)
+    out: dict[str, float] = {"quick": 1.0 if quick else 0.0, "decisions": float(n_dec)}
+    for name, ts in times.items():
+        med, p99 = _ms(ts)
+        out[f"decision_ms_median_{name}"] = med
+        out[f"decision_ms_p99_{name}"] = p99
+    out["decision_ms_median"] = out["decision_ms_median_lgbm"]
+    out["decision_ms_p99"] = out["decision_ms_p99_lgbm"]
+    out["decision_speedup_lgbm_vs_rf"] = out["decision_ms_median_rf"] / out["decision_ms_median_lgbm"]
+    out["decision_ms_median_per_action"] = _ms(per_action)[0]
+    out["decision_speedup_batched_vs_per_action"] = (out["decision_ms_median_per_action"]
+                                                     / out["decision_ms_median_lgbm"])
+    # horizon 3: beam search with the transition model
+    transition = TransitionModel().fit(train_ds)
+    h3 = MPCDecision(model=models["lgbm"], horizon=3, transition=transition)
+    h3_ctx = contexts[: (60 if quick else 600)]
+    h3_times = []
+    for ctx in h3_ctx:
+        t0 = perf()
+        decide_now(h3, ctx)
+        h3_times.append(perf() - t0)
+    out["decision_ms_median_h3"] = _ms(h3_times)[0]
+    agree, ex_times = 0, []
+    ex_ctx = contexts[:: max(1, len(contexts) // (5 if quick else 20))][: 5 if quick else 20]
+    for ctx in ex_ctx:
+        t0 = perf()
+        full = plan(models["lgbm"], ctx.state, ADAPTIVE_ACTIONS, horizon=3, transition=transition,
+                    beam_width=None)
+        ex_times.append(perf() - t0)
+        agree += ADAPTIVE_ACTIONS[full.sequence[0]] == decide_now(h3, ctx).action
+    out["decision_ms_h3_exhaustive"] = _ms(ex_times)[0]
+    out["h3_beam_agreement"] = agree / len(ex_ctx)
+    # retraining between talks: 600 new samples + 2,000 bootstrapped base rows
+    new = ds.subset(test[:600])
+    for name in ("lgbm", "rf"):
+        adapter = Adapter(models[name], train_ds, AdaptationConfig(base_samples=2000), seed=0)
+        adapter.add(new.model_inputs(), new.y)
+        t0 = perf()
+        adapter.adapt(0)
+        out[f"retrain_s_{name}"] = perf() - t0
+    for name, s in train_s.items():
+        out[f"train_s_{name}"] = s
+    # a sanity check that the batched and per-action paths agree on the choice
+    ctx = contexts[0]
+    p = models["lgbm"].predict_proba(candidate_matrix(ctx.state))
+    out["per_action_agrees"] = float(ADAPTIVE_ACTIONS[int(np.argmax(p[:, 2] - p[:, 0]))]
+                                     == _per_action(models["lgbm"], ctx.state))
+    for key, (target, kind) in TARGETS.items():
+        out[f"{key}_target"] = target
+        met = out[key] <= target if kind == "max" else out[key] >= target
+        out[f"{key}_target_met"] = float(met and not quick)
+    return out
+
+
+if __name__ == "__main__":  # pragma: no cover
+    import json
+    import sys
+
+    print(json.dumps(run(quick="--quick" in sys.argv), indent=1, sort_keys=True))
