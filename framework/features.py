@@ -181,12 +181,17 @@ def observe_round(events: Iterable[tuple[float, Event]], duration: float) -> Rou
     face_lost = 0
     speech = 0.0
     for t, ev in events:
-        if isinstance(ev, EmotionSample):
-            if ev.emotion in EMOTIONS:
-                emotions[ev.emotion] += 1
-        elif isinstance(ev, GazeSample):
-            if ev.direction in GAZE_DIRECTIONS:
-                gaze[ev.direction] += 1
+        cls = type(ev)  # exact-type dispatch first: gaze and emotion samples are most events
+        if cls is GazeSample:
+            gaze[ev.direction] += 1  # type: ignore[attr-defined]
+            continue
+        if cls is EmotionSample:
+            emotions[ev.emotion] += 1  # type: ignore[attr-defined]
+            continue
+        if isinstance(ev, GazeSample):
+            gaze[ev.direction] += 1
+        elif isinstance(ev, EmotionSample):
+            emotions[ev.emotion] += 1
         elif isinstance(ev, QuestionDetected):
             questions += 1
             last_question = t
@@ -201,6 +206,10 @@ def observe_round(events: Iterable[tuple[float, Event]], duration: float) -> Rou
             last_event = t
         elif isinstance(ev, SilenceDetected):
             silence = 1
+    for key in [k for k in gaze if k not in GAZE_DIRECTIONS]:
+        del gaze[key]
+    for key in [k for k in emotions if k not in EMOTIONS]:
+        del emotions[key]
     n_gaze = sum(gaze.values())
     gaze_shares = ({g: c / n_gaze for g, c in gaze.items()} if n_gaze else {"contact": 1.0})
 

@@ -52,6 +52,7 @@ def sample_emotions(rng: random.Random, dist: tuple[float, ...], n: int, confusi
     """``n`` perceived emotion samples (indices into :data:`EMOTIONS`)."""
     cum = _cum(tuple(round(p, 4) for p in dist))
     top = cum[-1]
+    bounds = tuple(c / top for c in cum[:-1]) + (2.0,)  # normalised; the last bound catches rounding
     r = rng.random
     k = len(EMOTIONS)
     out: list[int] = []
@@ -59,5 +60,5 @@ def sample_emotions(rng: random.Random, dist: tuple[float, ...], n: int, confusi
         if confusion and r() < confusion:
             out.append(rng.randrange(k))
         else:
-            out.append(min(bisect_right(cum, r() * top), k - 1))
+            out.append(bisect_right(bounds, r()))
     return out

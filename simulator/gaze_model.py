@@ -56,15 +56,15 @@ class GazeChain:
         out: list[int] = []
         r = rng.random
         for _ in range(n):
-            row = cum[state]
-            state = min(bisect_right(row, r()), N_DIR - 1)
+            state = bisect_right(cum[state], r())
             out.append(rng.randrange(N_DIR) if confusion and r() < confusion else state)
         return out, state
 
 
 @lru_cache(maxsize=4096)
 def _cumulative(matrix: tuple[tuple[float, ...], ...]) -> tuple[tuple[float, ...], ...]:
-    return tuple(tuple(accumulate(row)) for row in matrix)
+    # the last bound is 2.0 (not ~1.0), so bisect never runs past the last state on rounding
+    return tuple(tuple(accumulate(row))[:-1] + (2.0,) for row in matrix)
 
 
 def target_contact(params: Mapping[str, Any], strategy: str, robot_gaze_on: bool, mood: float) -> float:

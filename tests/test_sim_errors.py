@@ -106,17 +106,12 @@ def test_unknown_persona() -> None:
 
 
 class _FailingEngine(RuleEngine):
-    """An engine whose rule ``good`` raises inside its durable_rules action."""
+    """An engine whose rule ``good`` raises inside its rule action."""
 
-    def _make_action(self, rule: Any) -> Any:
-        inner = super()._make_action(rule)
-        if rule.name != "good":
-            return inner
-
-        def action(c: Any) -> None:
-            inner(c)
-            self._errors.append((rule, ZeroDivisionError("boom in rule")))
-        return action
+    def _fire(self, rule: Any) -> None:
+        super()._fire(rule)
+        if rule.name == "good":
+            raise ZeroDivisionError("boom in rule")
 
 
 def test_failing_rule_raises_rule_error_not_a_wrong_label() -> None:
@@ -124,21 +119,9 @@ def test_failing_rule_raises_rule_error_not_a_wrong_label() -> None:
     happy = RoundObservation(emotions={"happy": 0.9, "neutral": 0.1})
     with pytest.raises(RuleError, match=r"g.rules:4:1: rule good failed: ZeroDivisionError: boom in rule"):
         eng.judge(RoundObservation(), ExpressiveState(), "nothing", happy)
-    # the session was deleted: the engine keeps working on the next sample
+    # the session was deleted: the engine keeps working on the next samples
     assert eng.judge(RoundObservation(), ExpressiveState(), "nothing", RoundObservation()).label == "neutral"
-
-
-def test_exception_inside_durable_action_is_not_swallowed(monkeypatch: pytest.MonkeyPatch) -> None:
-    """A rule action that raises inside durable_rules (which swallows it) still becomes a RuleError."""
-    eng = RuleEngine(parse_rules(GOOD, "g.rules"), "raising")
-    rule = eng.rules.by_name("positive_emotion")
-    actions = eng._ruleset._actions  # durable's Promise objects, by rule key r_<index>
-
-    def explode(c: Any) -> None:
-        raise KeyError("inside durable")
-    actions[f"r_{rule.index}"]._func = explode
-    happy = RoundObservation(emotions={"happy": 0.9, "neutral": 0.1})
-    with pytest.raises(RuleError, match="inside durable"):
+    with pytest.raises(RuleError):
         eng.judge(RoundObservation(), ExpressiveState(), "nothing", happy)
 
 

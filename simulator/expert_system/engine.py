@@ -17,20 +17,22 @@ durable_rules' traps (SPEC section 5) are handled here:
   on a session in which no rule action ran crashes durable_rules 2.0.28 with a segfault);
 * one registration per ruleset name per Host: each engine has its own private ``Host``
   (with durable's background dispatch timers disabled: everything runs synchronously);
-* exceptions inside rule actions are swallowed by durable_rules: every action is wrapped, an
-  error is recorded and re-raised after the assert as :class:`~framework.errors.RuleError`
-  naming the rule and its line (the session's ``exception`` field is checked too);
+* exceptions inside rule actions are swallowed by durable_rules' Python layer: the engine
+  drives durable's core directly, so an action's exception propagates; the action is
+  abandoned and a :class:`~framework.errors.RuleError` names the rule and its line;
 * ``MessageNotHandledException``: a base fact no rule looks at is fine (skipped); a sample that
   reaches no label raises :class:`RuleError`, never a silent default.
 """
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import durable_rules_engine as dre
 from durable import engine as durable_engine
 
 from framework.errors import RuleError
@@ -42,6 +44,7 @@ from simulator.expert_system.language import Rule, RuleFile, load_rules
 
 RULES_DIR = Path(__file__).resolve().parent.parent / "rules"
 _SID = "sample"
+_CLOSE_JSON = json.dumps({"sid": _SID, "kind": CLOSE_KIND})
 
 
 class _SyncHost(durable_engine.Host):
@@ -49,15 +52,6 @@ class _SyncHost(durable_engine.Host):
 
     def _run(self) -> None:  # durable starts 0.2 s timer threads here; not needed
         return None
-
-
-@dataclass(frozen=True)
-class FiredRule:
-    rule: Rule
-
-    @property
-    def name(self) -> str:
-        return self.rule.name
 
 
 @dataclass
@@ -74,23 +68,35 @@ class Judgement:
 
 
 class RuleEngine:
-    """A compiled rule file on a private durable_rules Host."""
+    """A compiled rule file on a private durable_rules Host.
+
+    The ruleset is registered through durable's ``Host`` (one per engine), and evaluated by
+    driving durable's engine directly (assert, start action, complete action): each rule action
+    is a plain Python call, so an exception in it propagates (durable's Python layer would
+    swallow it into ``c.s.exception``), and no JSON round trip of the session state is needed per
+    firing, which is what bounds throughput (SPEC section 11).
+    """
 
     def __init__(self, rules: RuleFile, name: str = "persona") -> None:
         self.rules = rules
         self.levels = rules.levels
         self._fired: list[Rule] = []
         self._labels: list[Rule] = []
-        self._errors: list[tuple[Rule, BaseException]] = []
         self.name = f"rules_{name}"
         self.samples = 0
         self.firings = 0
-        actions = {r.index: self._make_action(r) for r in rules.rules}
+        actions = {r.index: _unused_action for r in rules.rules}
         ruleset_name, definition = compile_rules(rules, self.name, actions)
         self._host = _SyncHost()
         self._host.register_rulesets({ruleset_name: definition})
         self._ruleset = self._host.get_ruleset(ruleset_name)
-        self._uses = {k for r in rules.rules for p in r.patterns for k in p.kinds}
+        self._h = self._ruleset._handle
+        # durable names the rules r_0, r_1, ... in compile order (the file's order, then hidden rules)
+        self._by_key: dict[str, Rule | None] = {f"r_{r.index}": r for r in rules.rules}
+        self._by_key.update({k: None for k in definition if k not in self._by_key})
+        self._emit_json = {r.index: json.dumps({"sid": _SID, "kind": r.target})
+                           for r in rules.rules if r.conclusion == "emit"}
+        self._stage_json = {lv: json.dumps({"sid": _SID, "kind": STAGE_KIND, "level": lv}) for lv in self.levels}
         self._sample_fields = sorted({t.field for r in rules.rules for p in r.patterns if "sample" in p.kinds
                                       for t in p.tests})
         self._values = self._referenced_values(rules)
@@ -130,89 +136,69 @@ class RuleEngine:
         p = Path(path)
         return cls(load_rules(p), name or p.stem)
 
-    # ------------------------------------------------------------------ actions
-    def _make_action(self, rule: Rule) -> Any:
-        fired = self._fired
-        errors = self._errors
-        labels = self._labels
+    # ------------------------------------------------------------------ driving durable_rules
+    def _fire(self, rule: Rule) -> None:
+        """The action of ``rule``: record it; emit its fact or record its label."""
+        self._fired.append(rule)
         if rule.conclusion == "label":
-            def label_action(c: Any) -> None:
+            self._labels.append(rule)
+        else:
+            dre.assert_fact(self._h, self._emit_json[rule.index])  # codes 1/2: unused / already known
+
+    def _assert(self, fact_json: str) -> None:
+        """Assert one fact and run every rule action it enables, to completion."""
+        h = self._h
+        code, handle = dre.assert_fact(h, fact_json)
+        if code in (1, 2):  # not handled / already observed
+            return
+        if code == 3:
+            handle = 0
+        result = dre.start_action_for_state(h, handle)
+        if not result:
+            return
+        message = result[1]
+        while message:
+            key = message[2:message.index('"', 2)]
+            rule = self._by_key.get(key)
+            if rule is not None:
                 try:
-                    fired.append(rule)
-                    labels.append(rule)
-                except BaseException as exc:  # noqa: BLE001 - surfaced as RuleError
-                    errors.append((rule, exc))
-            return label_action
-        fact = {"kind": rule.target, "sid": _SID}
-
-        def emit_action(c: Any) -> None:
-            try:
-                fired.append(rule)
-                c.assert_fact(dict(fact))
-            except durable_engine.MessageObservedException:
-                pass  # the fact is already known (two matches of the same rule)
-            except durable_engine.MessageNotHandledException:
-                pass  # no rule uses this fact
-            except BaseException as exc:  # noqa: BLE001 - surfaced as RuleError
-                errors.append((rule, exc))
-        return emit_action
-
-    # ------------------------------------------------------------------ evaluation
-    def _assert(self, fact: dict[str, Any]) -> None:
-        try:
-            result = self._ruleset.assert_fact(fact)
-        except durable_engine.MessageNotHandledException:
-            return
-        except durable_engine.MessageObservedException:
-            return
-        # Actions run synchronously inside assert; do_actions drives them to completion.
-        err: list[Any] = [None]
-        state: list[Any] = [None]
-
-        def done(e: Any, s: Any) -> None:
-            err[0], state[0] = e, s
-        self._ruleset.do_actions(result, done)
-        if err[0] is not None:
-            raise RuleError(f"durable_rules failed while evaluating rules of {self.rules.file}: {err[0]}")
-        if isinstance(state[0], dict) and state[0].get("exception"):
-            raise RuleError(f"a rule action failed in {self.rules.file}: {state[0]['exception']}")
+                    self._fire(rule)
+                except BaseException as exc:
+                    dre.abandon_action(h, handle)
+                    raise RuleError(f"{rule.file}:{rule.line}:{rule.col}: rule {rule.name} failed: "
+                                    f"{type(exc).__name__}: {exc}") from exc
+            message = dre.complete_and_start_action(h, handle)
 
     def evaluate_facts(self, sample: dict[str, Any], extra: Sequence[dict[str, Any]] = ()) -> Judgement:
         """Run the rules over a ``sample`` fact (fields as :func:`sample_fields`) and extra facts."""
         self._fired.clear()
         self._labels.clear()
-        self._errors.clear()
-        rs = self._ruleset
         try:
             fact = {"sid": _SID, "kind": "sample"}
             for name in self._sample_fields:
                 fact[name] = sample[name]
-            self._assert(fact)
+            self._assert(json.dumps(fact))
             values = self._values
             for f in extra:
                 kind = f["kind"]
                 if kind in values:
                     allowed = values[kind]
                     if allowed is None or f.get("value") in allowed:
-                        self._assert({"sid": _SID, **f})
+                        self._assert(json.dumps({"sid": _SID, **f}))
             derived: set[str] = set()
             for level in self.levels:
                 derived.update(r.target for r in self._fired if r.conclusion == "emit")
                 if not self._level_possible(level, derived):
                     continue
-                self._assert({"sid": _SID, "kind": STAGE_KIND, "level": level})
-                if self._errors:
-                    rule, exc = self._errors[0]
-                    raise RuleError(f"{rule.file}:{rule.line}:{rule.col}: rule {rule.name} failed: "
-                                    f"{type(exc).__name__}: {exc}")
+                self._assert(self._stage_json[level])
                 if self._labels:
                     break
         finally:
             # durable_rules 2.0.28 crashes (segfault / abort) in delete_state for a session in
             # which no rule action ran: run the no-op closing rule first in that case.
             if not self._fired:
-                self._assert({"sid": _SID, "kind": CLOSE_KIND})
-            rs.delete_state(_SID)
+                self._assert(_CLOSE_JSON)
+            dre.delete_state(self._h, _SID)
         self.samples += 1
         self.firings += len(self._fired)
         if not self._labels:
@@ -229,6 +215,10 @@ class RuleEngine:
         extra = (share_facts("emotion", after.emotions) + share_facts("emotion_before", before.emotions)
                  + share_facts("gaze", after.gaze))
         return self.evaluate_facts(fields, extra)
+
+
+def _unused_action(c: Any) -> None:  # pragma: no cover - actions are driven by RuleEngine._assert
+    raise AssertionError("durable's action layer is not used")
 
 
 def rules_path(persona: str) -> Path:
