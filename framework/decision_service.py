@@ -219,6 +219,7 @@ class DecisionService:
             "seed": self.seed,
             "horizon": self.horizon,
             "clock": self.bus.clock,
+            "progress": False,  # a service has no terminal to draw progress bars on
             **self.options,
         }
         if self._model is not None:

@@ -64,6 +64,18 @@ def broker(tmp_path: Path) -> Iterator[Broker]:
     b.stop()
 
 
+@pytest.fixture(scope="module")
+def small_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A small real LightGBM user model trained on 40 simulated interviews (a few seconds)."""
+    from framework.user_models import make_user_model, save_model
+    from simulator.dataset_generation import generate_dataset
+
+    ds = generate_dataset(40, seed=0, progress=False, workers=1)
+    model = make_user_model("lgbm", n_estimators=50)
+    model.fit(ds.model_inputs(), ds.y)
+    return save_model(model, tmp_path_factory.mktemp("model") / "small.hrimodel", {"rows": len(ds.y)})
+
+
 def wall(coro: Any) -> Any:
     return WallClock().run(coro)
 
@@ -445,10 +457,12 @@ class DecisionWatcher(threading.Thread):
             time.sleep(0.01)
 
 
-def test_interview_across_two_processes_survives_a_broker_restart(broker: Broker, tmp_path: Path) -> None:
-    """``hri serve decision`` and ``hri run --decision remote`` in two processes; the broker is killed
-    and restarted mid-interview; no decision is lost or duplicated."""
-    service = _start_service(broker, "--module", "random", "--seed", "7")
+def test_interview_across_two_processes_survives_a_broker_restart(
+    broker: Broker, tmp_path: Path, small_model: Path
+) -> None:
+    """``hri serve decision`` (MPC over a real LightGBM model) and ``hri run --decision remote`` in two
+    processes; the broker is killed and restarted mid-interview; no decision is lost or duplicated."""
+    service = _start_service(broker, "--model", str(small_model))
     watcher = DecisionWatcher(broker)
     watcher.start()
     watcher.ready.wait(10)
@@ -489,7 +503,10 @@ def test_interview_across_two_processes_survives_a_broker_restart(broker: Broker
     decisions = _decisions(log)
     assert sorted(d["round"] for d in decisions) == list(range(1, 13))  # none lost, none twice
     assert all(d["module"] == "remote" for d in decisions)
-    assert all(d["reason"].startswith("remote random") for d in decisions), [d["reason"] for d in decisions]
+    assert all(d["reason"].startswith("remote mpc: MPC H=1 (lgbm") for d in decisions), [
+        d["reason"] for d in decisions
+    ]
+    assert all(len(d["scores"]) == 14 for d in decisions)  # the service's predictions came along
     # The service applied each decision, feedback and end of talk exactly once (retries came from the cache).
     assert (stats["decided"], stats["feedback"], stats["end_talks"]) == (12, 12, 1), stats
     assert len(stats["clients"]) == 1
