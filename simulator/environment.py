@@ -15,6 +15,8 @@ user the MPC module is evaluated on.
   action to the round after it;
 * ``info`` has the action's name, the expert system's label, the round and the person.
 
+Registered as ``adaptive_hri/HriInterview-v0`` (``gymnasium.make("adaptive_hri/HriInterview-v0")``).
+
 Seeding: ``reset(seed=s)`` seeds the environment's generator, which draws the person's seed and
 (unless fixed) the robot's gaze strategy for the talk, as Algorithm 2 does per simulation. The
 same seed and the same actions give the same observations and rewards. ``reset(options=...)``
@@ -39,7 +41,7 @@ from gymnasium import spaces
 
 from framework.errors import ConfigError
 from framework.events import GAZE_STRATEGIES
-from framework.features import FEATURES, N_STATE, RoundObservation, observe_round, state_vector
+from framework.features import FEATURES, N_STATE, RoundObservation, state_vector
 from framework.reward import PAPER_REWARD, RewardFunction
 from framework.robot import ADAPTIVE_ACTIONS, ExpressiveState
 from simulator.user import SimulatedUser
@@ -52,10 +54,10 @@ OBS_HIGH = np.array([f.high for f in _STATE_FEATURES], dtype=np.float32)
 
 
 def _answer(user: SimulatedUser, prompt: str, robot: ExpressiveState, action: str | None) -> RoundObservation:
-    """One answer as a round observation (the round lasts until the user's silence is detected)."""
-    events = user.answer(prompt, robot, action)
-    duration = max((t for t, _ in events), default=0.0)
-    return observe_round(events, duration)
+    """One answer as a round observation (the simulator's own conversion, as in ``simulate_talk``)."""
+    from simulator.simulation import observe_answer
+
+    return observe_answer(user.answer(prompt, robot, action))
 
 
 def _default_factory() -> UserFactory:
@@ -166,3 +168,8 @@ class HriInterviewEnv(gym.Env[np.ndarray, np.int64]):
         terminated = self._round >= self.rounds
         info = {"action": name, "label": label, "round": self._round}
         return self._observe(), reward, terminated, False, info
+
+
+ENV_ID = "adaptive_hri/HriInterview-v0"
+if ENV_ID not in gym.registry:
+    gym.register(id=ENV_ID, entry_point="simulator.environment:HriInterviewEnv")

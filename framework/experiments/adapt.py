@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from framework.experiments import plots
-from framework.experiments.claims import Claim, grade
+from framework.experiments.claims import Claim, grade, paper_claim
 from framework.experiments.common import MODEL_TITLES, Protocol, base_dataset, model_file
 from framework.experiments.evaluate import make_mpc
 from framework.experiments.runner import Runner, Unit, write_json_atomic
@@ -252,10 +252,7 @@ def claims(section: dict[str, Any]) -> list[Claim]:
     """Verdicts for SPEC section 9, row 4."""
     out: list[Claim] = []
     curves = section["curves"]
-    for m, paper_talks, text in (
-        ("rf", 15, "Random Forest raises the reward from 0.5 to almost 1.0 after 15 talks"),
-        ("lgbm", 25, "LGBM reaches a similar result after 25 talks"),
-    ):
+    for m, paper_talks in PAPER_PLATEAU.items():
         c = curves.get(f"{m}-retrain")
         if c is None:
             continue
@@ -269,7 +266,7 @@ def claims(section: dict[str, Any]) -> list[Claim]:
             Claim(
                 id=f"adapt.{m}_improves",
                 experiment="adapt",
-                paper=text,
+                paper=paper_claim(f"adapt.{m}_improves"),
                 ours=(
                     f"mean reward per decision {c['first']:.3f} (first talks) -> {c['last']:.3f} (last "
                     "talks), gain "
@@ -301,7 +298,7 @@ def claims(section: dict[str, Any]) -> list[Claim]:
             Claim(
                 id="adapt.ensemble_worse",
                 experiment="adapt",
-                paper="the ensemble-vote variant did worse than the base model",
+                paper=paper_claim("adapt.ensemble_worse"),
                 ours=(
                     f"last {EDGE} talks: ensemble {ens['last']:.3f} vs. base model {ref['last']:.3f} "
                     f"(difference {d.estimate:+.3f}, CI {d.low:+.3f} .. {d.high:+.3f})"

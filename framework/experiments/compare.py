@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from framework.experiments import plots
-from framework.experiments.claims import FAILS, HOLDS, PARTLY, Claim, grade
+from framework.experiments.claims import FAILS, HOLDS, PARTLY, Claim, grade, paper_claim
 from framework.experiments.common import (
     MODEL_TITLES,
     OUTLIER_TITLES,
@@ -197,7 +197,7 @@ def claims(section: dict[str, Any]) -> list[Claim]:
             Claim(
                 id="compare.lgbm_best",
                 experiment=NAME,
-                paper="LGBM has the best F1 (Table 2)",
+                paper=paper_claim("compare.lgbm_best"),
                 ours=f"best: {ranking[0]} ({f1[ranking[0]]:.3f}); ranking {' > '.join(ranking)}",
                 verdict=verdict,
                 criterion="holds if LightGBM has the highest held-out macro F1 and the paired "
@@ -215,7 +215,7 @@ def claims(section: dict[str, Any]) -> list[Claim]:
             Claim(
                 id="compare.rf_second_dt_third",
                 experiment=NAME,
-                paper="Random Forest second, Decision Tree third (Table 2)",
+                paper=paper_claim("compare.rf_second_dt_third"),
                 ours=f"Random Forest rank {r_rf} ({f1['rf']:.3f}), Decision Tree rank {r_dt} "
                 f"({f1['dt']:.3f})",
                 verdict=grade(full, partial),
@@ -239,7 +239,7 @@ def claims(section: dict[str, Any]) -> list[Claim]:
             Claim(
                 id="compare.outliers_minimal_for_lgbm",
                 experiment=NAME,
-                paper="outlier removal gives minimal or no gain for LGBM (Tables 2-5)",
+                paper=paper_claim("compare.outliers_minimal_for_lgbm"),
                 ours=f"LightGBM macro-F1 change vs. no removal: {desc}",
                 verdict=verdict,
                 criterion=f"a gain is significant if its paired bootstrap 95% CI is above 0; holds if no "

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from framework.experiments import plots
-from framework.experiments.claims import FAILS, PARTLY, Claim, grade
+from framework.experiments.claims import FAILS, PARTLY, Claim, grade, paper_claim
 from framework.experiments.common import (
     MODEL_TITLES,
     Protocol,
@@ -262,7 +262,7 @@ def claims(section: dict[str, Any]) -> list[Claim]:
         Claim(
             id="evaluate.lgbm_best_rf_second",
             experiment=NAME,
-            paper="LGBM earns the highest reward per experiment, Random Forest second (Fig. 5)",
+            paper=paper_claim("evaluate.lgbm_best_rf_second"),
             ours="ranking by mean reward: " + " > ".join(f"{m} {summary[m]['mean']:.2f}" for m in ranking),
             verdict=grade(full, partial),
             criterion="rank by mean reward per experiment: holds if LightGBM is 1st and RF 2nd; partly "
@@ -291,7 +291,7 @@ def claims(section: dict[str, Any]) -> list[Claim]:
         Claim(
             id="evaluate.lead_significant",
             experiment=NAME,
-            paper="the lead of LGBM and RF over the other models is statistically significant",
+            paper=paper_claim("evaluate.lead_significant"),
             ours=(
                 f"Kruskal-Wallis H={section['kruskal']['statistic']:.1f}, "
                 f"p={section['kruskal']['pvalue']:.3g}; "

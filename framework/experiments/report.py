@@ -20,7 +20,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from framework.experiments.claims import FAILS, HOLDS, NOT_EVALUATED, PARTLY, Claim
+from framework.experiments.claims import EXPECTED_CLAIMS, FAILS, HOLDS, NOT_EVALUATED, PARTLY, Claim
 from framework.experiments.runner import write_json_atomic
 
 #: Experiments in report order: (name, heading).
@@ -31,41 +31,6 @@ EXPERIMENTS: tuple[tuple[str, str], ...] = (
     ("adapt", "Adaptation (Fig. 7)"),
     ("horizon", "Prediction horizon (beyond the paper)"),
     ("rl", "Reinforcement learning vs. MPC (beyond the paper)"),
-)
-
-#: Every claim of SPEC section 9: (id, experiment, the paper's claim).
-EXPECTED_CLAIMS: tuple[tuple[str, str, str], ...] = (
-    ("compare.lgbm_best", "compare", "LGBM has the best F1 (Table 2)"),
-    ("compare.rf_second_dt_third", "compare", "Random Forest second, Decision Tree third (Table 2)"),
-    (
-        "compare.outliers_minimal_for_lgbm",
-        "compare",
-        "outlier removal gives minimal or no gain for LGBM (Tables 2-5)",
-    ),
-    (
-        "evaluate.lgbm_best_rf_second",
-        "evaluate",
-        "LGBM earns the highest reward per experiment, Random Forest second (Fig. 5)",
-    ),
-    (
-        "evaluate.lead_significant",
-        "evaluate",
-        "the lead of LGBM and RF over the other models is statistically significant",
-    ),
-    ("timing.random_fastest", "timing", "the Random model has the shortest decision time"),
-    ("timing.adaboost_slowest", "timing", "AdaBoost has the longest decision time"),
-    ("timing.lgbm_close_to_fastest", "timing", "LGBM performs comparably to the fastest models"),
-    ("timing.rf_4x_slower", "timing", "Random Forest is on average about 4x slower than LGBM"),
-    ("timing.lgbm_10x_smaller", "timing", "the LGBM model file is over 10x smaller than RF's"),
-    (
-        "timing.dt_low_variance",
-        "timing",
-        "the Decision Tree's decision time has a smaller variance and fewer outliers than LGBM's",
-    ),
-    ("timing.knn_unstable", "timing", "KNN's decision time is unstable, with long outliers"),
-    ("adapt.rf_improves", "adapt", "Random Forest raises the reward from 0.5 to almost 1.0 after 15 talks"),
-    ("adapt.lgbm_improves", "adapt", "LGBM reaches a similar result after 25 talks"),
-    ("adapt.ensemble_worse", "adapt", "the ensemble-vote variant did worse than the base model"),
 )
 
 DISCLAIMER = (

@@ -176,6 +176,7 @@ class Runner(AbstractContextManager["Runner"]):
         scheduler: str | None = None,
         jobs: int | None = None,
         progress: bool = True,
+        connect_timeout: float = 20.0,
     ) -> None:
         if backend not in BACKENDS:
             raise ConfigError(f"unknown backend {backend!r} (known: {', '.join(BACKENDS)})")
@@ -188,6 +189,7 @@ class Runner(AbstractContextManager["Runner"]):
         self.scheduler = scheduler
         self.jobs = jobs or (os.cpu_count() or 1)
         self.progress = progress
+        self.connect_timeout = connect_timeout
         self.stats: dict[str, PartStats] = {}
         self._stack = ExitStack()
         self._client: Any = None
@@ -213,7 +215,7 @@ class Runner(AbstractContextManager["Runner"]):
             ) from e
         try:
             if self.scheduler:
-                self._client = self._stack.enter_context(Client(self.scheduler, timeout=20))
+                self._client = self._stack.enter_context(Client(self.scheduler, timeout=self.connect_timeout))
             else:
                 cluster = self._stack.enter_context(
                     LocalCluster(
@@ -221,7 +223,7 @@ class Runner(AbstractContextManager["Runner"]):
                     )
                 )
                 self._client = self._stack.enter_context(Client(cluster))
-        except OSError as e:
+        except (OSError, TimeoutError) as e:
             raise ConfigError(f"cannot reach the Dask scheduler {self.scheduler!r}: {e}") from None
 
     @property

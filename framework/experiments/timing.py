@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from framework.experiments import plots
-from framework.experiments.claims import Claim, grade
+from framework.experiments.claims import Claim, grade, paper_claim
 from framework.experiments.common import MODEL_TITLES, Protocol, model_file, trained_models
 from framework.experiments.evaluate import run_talks
 from framework.experiments.runner import Runner, Unit, write_json_atomic
@@ -142,7 +142,7 @@ def claims(section: dict[str, Any]) -> list[Claim]:
             Claim(
                 id="timing.random_fastest",
                 experiment=NAME,
-                paper="the Random model has the shortest decision time",
+                paper=paper_claim("timing.random_fastest"),
                 ours=f"fastest: {by_median[0]} ({s[by_median[0]]['median']:.3f} ms median); Random rank "
                 f"{rank} "
                 f"({s['random']['median']:.3f} ms)",
@@ -158,7 +158,7 @@ def claims(section: dict[str, Any]) -> list[Claim]:
             Claim(
                 id="timing.adaboost_slowest",
                 experiment=NAME,
-                paper="AdaBoost has the longest decision time",
+                paper=paper_claim("timing.adaboost_slowest"),
                 ours=f"slowest: {by_median[-1]} ({s[by_median[-1]]['median']:.3f} ms median); AdaBoost "
                 f"{s['adaboost']['median']:.3f} ms",
                 verdict=grade(rank == 1, rank == 2),
@@ -174,7 +174,7 @@ def claims(section: dict[str, Any]) -> list[Claim]:
             Claim(
                 id="timing.lgbm_close_to_fastest",
                 experiment=NAME,
-                paper="LGBM performs comparably to the fastest models",
+                paper=paper_claim("timing.lgbm_close_to_fastest"),
                 ours=f"LightGBM median {s['lgbm']['median']:.3f} ms = {ratio:.1f}x the fastest learned model "
                 f"({fastest}, {s[fastest]['median']:.3f} ms)",
                 verdict=grade(ratio <= CLOSE_FACTOR, ratio <= 2.5 * CLOSE_FACTOR),
@@ -190,8 +190,7 @@ def claims(section: dict[str, Any]) -> list[Claim]:
             Claim(
                 id="timing.rf_4x_slower",
                 experiment=NAME,
-                paper="Random Forest is on average about 4x slower than LGBM (LGBM 'more than four times "
-                "faster')",
+                paper=paper_claim("timing.rf_4x_slower"),
                 ours=f"mean RF {s['rf']['mean']:.3f} ms / LGBM {s['lgbm']['mean']:.3f} ms = {ratio:.1f}x",
                 verdict=grade(ratio >= RF_RATIO_FULL, ratio >= RF_RATIO_PARTIAL),
                 criterion=f"ratio of mean decision times RF / LGBM: holds if >= {RF_RATIO_FULL:g} (4x "
@@ -205,7 +204,7 @@ def claims(section: dict[str, Any]) -> list[Claim]:
             Claim(
                 id="timing.lgbm_10x_smaller",
                 experiment=NAME,
-                paper="the LGBM model file is over 10x smaller than RF's",
+                paper=paper_claim("timing.lgbm_10x_smaller"),
                 ours=f"RF {s['rf']['size_mb']:.1f} MB / LGBM {s['lgbm']['size_mb']:.2f} MB = {size:.1f}x",
                 verdict=grade(size >= SIZE_FULL, size >= SIZE_PARTIAL),
                 criterion=f"size ratio of the saved files RF / LGBM: holds if >= {SIZE_FULL:g}, partly if >= "
@@ -221,8 +220,7 @@ def claims(section: dict[str, Any]) -> list[Claim]:
             Claim(
                 id="timing.dt_low_variance",
                 experiment=NAME,
-                paper="the Decision Tree's decision time has a smaller variance and fewer outliers than "
-                "LGBM's",
+                paper=paper_claim("timing.dt_low_variance"),
                 ours=f"std DT {s['dt']['std']:.3f} ms vs LGBM {s['lgbm']['std']:.3f} ms; beyond whiskers DT "
                 f"{s['dt']['outlier_share']:.1%} vs LGBM {s['lgbm']['outlier_share']:.1%}",
                 verdict=grade(lower_std and fewer_out, lower_std or fewer_out),
@@ -241,7 +239,7 @@ def claims(section: dict[str, Any]) -> list[Claim]:
             Claim(
                 id="timing.knn_unstable",
                 experiment=NAME,
-                paper="KNN's decision time is unstable, with long outliers",
+                paper=paper_claim("timing.knn_unstable"),
                 ours="p99 / median: " + ", ".join(f"{m} {tail[m]:.1f}" for m in order),
                 verdict=grade(rank == 1, rank <= (len(order) + 1) // 2),
                 criterion="tail ratio p99 / median among the learned models: holds if KNN's is the "
