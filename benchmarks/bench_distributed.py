@@ -1,0 +1,230 @@
+"""Distribution and perception benchmark.
+
+* ``mqtt_roundtrip_ms_median`` / ``mqtt_roundtrip_ms_p99`` - one decision request and its reply
+  through a real Mosquitto on loopback: :class:`~framework.remote_decision.RemoteDecision` in
+  this process, ``hri serve decision`` (MPC, LightGBM, H=1) in another, talking only through the
+  broker. Target: median <= 5 ms.
+* ``inprocess_roundtrip_ms_median`` / ``_p99`` - the same requests, the same model and protocol,
+  with the service on the same in-process bus (no broker, no network): what MQTT adds is the
+  difference.
+* ``perception_fps`` - 640 x 480 frames through the camera pipeline (face detection, tracking,
+  gaze and position at 10 Hz) on one core (``cv2.setNumThreads(1)``), frames already decoded as a
+  camera delivers them; the clip shows a person for 70 % of the frames. Target >= 30.
+  ``perception_fps_no_face`` is the same on frames without a person (the detector then searches
+  the whole frame), ``perception_fps_with_decode`` includes reading the MJPEG file.
+
+The model: the cached default LightGBM model (the paper's 500 trees, 3000 simulated talks) if
+it exists, otherwise LightGBM with the paper's hyper-parameters (500 trees) trained on a small
+generated dataset (``lgbm_trees`` and ``model_training_sims`` say which). Decision contexts are
+the "before" parts of simulated rounds. If Mosquitto is not installed, the MQTT figures are
+missing and ``mqtt_available`` is 0.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parent.parent
+ROUNDTRIP_TARGET_MS = 5.0
+FPS_TARGET = 30.0
+
+
+def _model(tmp: Path, quick: bool) -> tuple[Path, dict[str, float]]:
+    from framework.model_cache import default_model_path
+    from framework.user_models import make_user_model, read_header, save_model
+
+    cached = default_model_path()
+    if cached.is_file():
+        try:
+            header = read_header(cached)
+            return cached, {"lgbm_trees": 500.0, "model_training_sims": float(header.get("n_sims", 3000) or 3000)}
+        except Exception:  # noqa: BLE001 - fall back to training a small one
+            pass
+    from simulator.dataset_generation import generate_dataset
+
+    sims = 40 if quick else 150
+    ds = generate_dataset(sims, seed=0, progress=False, workers=1)
+    model = make_user_model("lgbm")  # the paper's hyper-parameters (500 trees)
+    model.fit(ds.model_inputs(), ds.y)
+    path = save_model(model, tmp / "bench.hrimodel", {"rows": len(ds.y), "n_sims": sims})
+    return path, {"lgbm_trees": float(model.n_estimators), "model_training_sims": float(sims)}
+
+
+def _contexts(n: int) -> list[Any]:
+    from framework.decision import DecisionContext
+    from simulator.simulation import simulate_talk
+    from simulator.users import create_user
+
+    out: list[Any] = []
+    seed = 0
+    while len(out) < n:
+        user = create_user("talkative", None, seed)
+        import random
+
+        rng = random.Random(seed)
+        from framework.decision import Decision
+        from framework.robot import ADAPTIVE_ACTIONS
+
+        samples = simulate_talk(user, lambda ctx: Decision(rng.choice(ADAPTIVE_ACTIONS)), talk=0)
+        out += [DecisionContext(s.before, s.robot_before, round=s.round) for s in samples]
+        seed += 1
+    return out[:n]
+
+
+def _stats(ms: list[float]) -> tuple[float, float]:
+    ms = sorted(ms)
+    p99 = ms[min(len(ms) - 1, int(round(0.99 * (len(ms) - 1))))]
+    return statistics.median(ms), p99
+
+
+async def _measure(rd: Any, contexts: list[Any], warmup: int) -> list[float]:
+    for ctx in contexts[:warmup]:
+        await rd.decide(ctx)
+    times: list[float] = []
+    for ctx in contexts:
+        t0 = time.perf_counter()
+        d = await rd.decide(ctx)
+        times.append((time.perf_counter() - t0) * 1000)
+        if d.reason.startswith("fallback"):
+            raise RuntimeError(f"the decision service did not answer: {d.reason}")
+    return times
+
+
+def roundtrips(model: Path, contexts: list[Any]) -> dict[str, float]:
+    sys.path.insert(0, str(ROOT / "tests"))
+    from mosquitto import Broker, mosquitto_binary
+
+    from framework.bus import EventBus
+    from framework.clock import WallClock
+    from framework.decision_service import DecisionService
+    from framework.mqtt_transport import MqttTransport
+    from framework.remote_decision import RemoteDecision
+
+    figures: dict[str, float] = {}
+    # In-process: the service on the same bus, same model and protocol.
+    clock = WallClock()
+
+    async def inprocess() -> list[float]:
+        bus = EventBus(clock)
+        svc = DecisionService(bus, model=model)
+        await svc.start()
+        await bus.start()
+        rd = RemoteDecision(bus, client_id="bench", deadline_s=10.0)
+        await rd.setup()
+        try:
+            return await _measure(rd, contexts, 20)
+        finally:
+            await svc.stop()
+            await bus.stop()
+
+    med, p99 = _stats(clock.run(inprocess()))
+    figures["inprocess_roundtrip_ms_median"], figures["inprocess_roundtrip_ms_p99"] = med, p99
+    if mosquitto_binary() is None:
+        figures["mqtt_available"] = 0.0
+        return figures
+    figures["mqtt_available"] = 1.0
+    with tempfile.TemporaryDirectory(prefix="hri-bench-mqtt-") as tmp:
+        broker = Broker(Path(tmp) / "broker")
+        broker.start()
+        service = subprocess.Popen(
+            [sys.executable, "-m", "framework.cli.main", "serve", "decision", "--broker", broker.url,
+             "--model", str(model)],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+        try:
+            assert service.stdout is not None
+            line = service.stdout.readline()
+            if "ready" not in line:
+                raise RuntimeError(f"decision service did not start: {line} {service.stderr.read() if service.stderr else ''}")
+
+            async def remote() -> list[float]:
+                bus = EventBus(WallClock(), MqttTransport(broker.url))
+                await bus.start()
+                rd = RemoteDecision(bus, client_id="bench", deadline_s=10.0)
+                await rd.setup()
+                await asyncio.sleep(0.2)
+                try:
+                    return await _measure(rd, contexts, 20)
+                finally:
+                    await bus.stop()
+
+            med, p99 = _stats(WallClock().run(remote()))
+        finally:
+            service.terminate()
+            service.communicate(timeout=30)
+            broker.stop()
+    figures["mqtt_roundtrip_ms_median"], figures["mqtt_roundtrip_ms_p99"] = med, p99
+    figures["mqtt_roundtrip_ms_median_target"] = ROUNDTRIP_TARGET_MS
+    figures["mqtt_roundtrip_ms_median_target_met"] = float(med <= ROUNDTRIP_TARGET_MS)
+    figures["mqtt_overhead_ms_median"] = med - figures["inprocess_roundtrip_ms_median"]
+    return figures
+
+
+def perception(quick: bool) -> dict[str, float]:
+    import cv2
+
+    from framework.perception.camera import Frame, VideoFileSource
+    from framework.perception.pipeline import PerceptionPipeline
+    from framework.perception.sample_video import Shot, frame_of, write_video
+
+    cv2.setNumThreads(1)
+    reps = 1 if quick else 3
+    shots = [Shot(60, x=0.3, x_end=0.7), Shot(60, photo="coffee"), Shot(80, x=0.5, x_end=0.35)]
+    frames: list[Frame] = []
+    cache: dict[str, Any] = {}
+    for shot in shots:
+        for i in range(shot.frames):
+            frames.append(Frame(len(frames), len(frames) / 30.0, frame_of(shot, i, cache)))
+    face_share = 140 / 200
+
+    def fps(fs: list[Frame]) -> float:
+        best = 0.0
+        for _ in range(reps):
+            pipe = PerceptionPipeline(None, rate_hz=10)
+            t0 = time.perf_counter()
+            for f in fs:
+                pipe.process(f)
+            best = max(best, len(fs) / (time.perf_counter() - t0))
+        return best
+
+    figures = {"perception_fps": fps(frames), "perception_face_share": face_share}
+    empty = [Frame(i, i / 30.0, frame_of(Shot(1, photo=p), 0, cache))
+             for i, p in enumerate(["coffee", "rocket", "chelsea", "coffee"] * 15)]
+    figures["perception_fps_no_face"] = fps(empty)
+    with tempfile.TemporaryDirectory(prefix="hri-bench-video-") as tmp:
+        path = write_video(Path(tmp) / "clip.avi", shots)
+        pipe = PerceptionPipeline(None, rate_hz=10)
+        t0 = time.perf_counter()
+        n = 0
+        with VideoFileSource(path) as src:
+            for f in src:
+                pipe.process(f)
+                n += 1
+        figures["perception_fps_with_decode"] = n / (time.perf_counter() - t0)
+    figures["perception_fps_target"] = FPS_TARGET
+    figures["perception_fps_target_met"] = float(figures["perception_fps"] >= FPS_TARGET)
+    return figures
+
+
+def run(quick: bool = False) -> dict[str, float]:
+    figures: dict[str, float] = {"quick": float(quick)}
+    with tempfile.TemporaryDirectory(prefix="hri-bench-model-") as tmp:
+        model, info = _model(Path(tmp), quick)
+        figures.update(info)
+        contexts = _contexts(100 if quick else 500)
+        figures["roundtrip_requests"] = float(len(contexts))
+        figures.update(roundtrips(model, contexts))
+    figures.update(perception(quick))
+    return figures
+
+
+if __name__ == "__main__":  # pragma: no cover
+    import json
+
+    print(json.dumps(run("--quick" in sys.argv), indent=2, sort_keys=True))
