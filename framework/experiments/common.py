@@ -71,8 +71,10 @@ class Protocol:
     talks: int = 50
     repetitions: int = 30
     adapt_models: tuple[str, ...] = ("rf", "lgbm")
-    #: bootstrapped base rows per retraining (weight 0.05; the new rows have weight 1)
-    base_samples: int = 2000
+    #: bootstrapped base rows per retraining (weight 0.05; the new rows have weight 1). The paper gives
+    #: no number; 500 keeps 30 x 50 Random-Forest-500 retrainings within the 90-minute budget here
+    #: (2000 rows cost ~5-7 s per retraining, i.e. hours for the whole protocol)
+    base_samples: int = 500
     #: beyond the paper: prediction horizons, with this many experiments each, on this model
     horizons: tuple[int, ...] = (1, 2, 3)
     horizon_experiments: int = 300
