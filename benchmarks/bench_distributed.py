@@ -44,7 +44,10 @@ def _model(tmp: Path, quick: bool) -> tuple[Path, dict[str, float]]:
     if cached.is_file():
         try:
             header = read_header(cached)
-            return cached, {"lgbm_trees": 500.0, "model_training_sims": float(header.get("n_sims", 3000) or 3000)}
+            return cached, {
+                "lgbm_trees": 500.0,
+                "model_training_sims": float(header.get("n_sims", 3000) or 3000),
+            }
         except Exception:  # noqa: BLE001 - fall back to training a small one
             pass
     from simulator.dataset_generation import generate_dataset
@@ -58,21 +61,21 @@ def _model(tmp: Path, quick: bool) -> tuple[Path, dict[str, float]]:
 
 
 def _contexts(n: int) -> list[Any]:
-    from framework.decision import DecisionContext
+    """The "before" parts of simulated rounds (talkative persona, random actions), seeded."""
+    import random
+
+    from framework.decision import Decision, DecisionContext
+    from framework.robot import ADAPTIVE_ACTIONS
     from simulator.simulation import simulate_talk
     from simulator.users import create_user
 
     out: list[Any] = []
+    rng = random.Random(0)
     seed = 0
     while len(out) < n:
-        user = create_user("talkative", None, seed)
-        import random
-
-        rng = random.Random(seed)
-        from framework.decision import Decision
-        from framework.robot import ADAPTIVE_ACTIONS
-
-        samples = simulate_talk(user, lambda ctx: Decision(rng.choice(ADAPTIVE_ACTIONS)), talk=0)
+        samples = simulate_talk(
+            create_user("talkative", None, seed), lambda ctx: Decision(rng.choice(ADAPTIVE_ACTIONS)), talk=0
+        )
         out += [DecisionContext(s.before, s.robot_before, round=s.round) for s in samples]
         seed += 1
     return out[:n]
@@ -134,14 +137,28 @@ def roundtrips(model: Path, contexts: list[Any]) -> dict[str, float]:
         broker = Broker(Path(tmp) / "broker")
         broker.start()
         service = subprocess.Popen(
-            [sys.executable, "-m", "framework.cli.main", "serve", "decision", "--broker", broker.url,
-             "--model", str(model)],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+            [
+                sys.executable,
+                "-m",
+                "framework.cli.main",
+                "serve",
+                "decision",
+                "--broker",
+                broker.url,
+                "--model",
+                str(model),
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            cwd=ROOT,
+        )
         try:
             assert service.stdout is not None
             line = service.stdout.readline()
             if "ready" not in line:
-                raise RuntimeError(f"decision service did not start: {line} {service.stderr.read() if service.stderr else ''}")
+                err = service.stderr.read() if service.stderr else ""
+                raise RuntimeError(f"decision service did not start: {line} {err}")
 
             async def remote() -> list[float]:
                 bus = EventBus(WallClock(), MqttTransport(broker.url))
@@ -194,8 +211,10 @@ def perception(quick: bool) -> dict[str, float]:
         return best
 
     figures = {"perception_fps": fps(frames), "perception_face_share": face_share}
-    empty = [Frame(i, i / 30.0, frame_of(Shot(1, photo=p), 0, cache))
-             for i, p in enumerate(["coffee", "rocket", "chelsea", "coffee"] * 15)]
+    empty = [
+        Frame(i, i / 30.0, frame_of(Shot(1, photo=p), 0, cache))
+        for i, p in enumerate(["coffee", "rocket", "chelsea", "coffee"] * 15)
+    ]
     figures["perception_fps_no_face"] = fps(empty)
     with tempfile.TemporaryDirectory(prefix="hri-bench-video-") as tmp:
         path = write_video(Path(tmp) / "clip.avi", shots)

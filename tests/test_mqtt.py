@@ -583,3 +583,64 @@ def test_serve_decision_command_errors() -> None:
         cwd=ROOT,
     )
     assert r.returncode == 2 and "needs --model" in r.stderr
+
+
+def test_tls_broker_with_a_lab_ca(tmp_path: Path) -> None:
+    """mqtts:// against a TLS listener with a self-signed lab certificate."""
+    import shutil
+
+    openssl = shutil.which("openssl")
+    if openssl is None:
+        pytest.skip("openssl is not installed")
+    cert, key = tmp_path / "lab.pem", tmp_path / "lab.key"
+    subprocess.run(
+        [
+            openssl,
+            "req",
+            "-x509",
+            "-newkey",
+            "rsa:2048",
+            "-nodes",
+            "-keyout",
+            str(key),
+            "-out",
+            str(cert),
+            "-days",
+            "2",
+            "-subj",
+            "/CN=localhost",
+            "-addext",
+            "subjectAltName=IP:127.0.0.1,DNS:localhost",
+        ],
+        check=True,
+        capture_output=True,
+    )
+    b = Broker(tmp_path / "tls", extra_config=f"certfile {cert}\nkeyfile {key}")
+    b.start()
+    try:
+
+        async def main() -> None:
+            ok = EventBus(WallClock(), MqttTransport(f"mqtts://127.0.0.1:{b.port}?ca={cert}"))
+            await ok.start()
+            plain = EventBus(WallClock(), MqttTransport(f"mqtts://127.0.0.1:{b.port}", ca_file=cert))
+            await plain.start()
+            sub = plain.subscribe("robot/#")
+            await asyncio.sleep(0.2)
+            await ok.publish(RobotStateChanged(cause="over tls"))
+            assert (await asyncio.wait_for(sub.get(), 5)).event.cause == "over tls"  # type: ignore[attr-defined]
+            await ok.stop()
+            await plain.stop()
+            # The system CA store does not know the lab certificate: a clear one-line refusal.
+            bad = EventBus(WallClock(), MqttTransport(f"mqtts://127.0.0.1:{b.port}", connect_timeout=3))
+            with pytest.raises(ConfigError) as err:
+                await bad.start()
+            assert "TLS handshake failed" in str(err.value) and "\n" not in str(err.value)
+            # A plain client on the TLS port gets no MQTT answer: a timeout, not a hang.
+            t0 = time.monotonic()
+            with pytest.raises(ConfigError):
+                await EventBus(WallClock(), MqttTransport(b.url, connect_timeout=1.0)).start()
+            assert time.monotonic() - t0 < 4
+
+        wall(main())
+    finally:
+        b.stop()
