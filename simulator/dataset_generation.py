@@ -135,6 +135,25 @@ def _fmt_float(v: float) -> float:
     return float(FLOAT_FORMAT.format(v))
 
 
+def _rss_kb() -> int:
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1])
+    except OSError:  # pragma: no cover - not Linux
+        pass
+    import resource
+
+    return int(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+
+
+def _simulate_chunk_probed(job: _Job) -> tuple[Dataset, int, int]:
+    """:func:`simulate_chunk` plus the worker's pid and resident memory after it (memory probe)."""
+    ds = simulate_chunk(job)
+    return ds, os.getpid(), _rss_kb()
+
+
 def simulate_chunk(job: _Job) -> Dataset:
     """Run simulations ``first .. first+count-1``; rows rounded exactly as the CSV stores them."""
     rows: list[list[float]] = []
@@ -184,14 +203,16 @@ def generate_dataset(n_sims: int, *, persona: str = "talkative", seed: int = 0,
                      policy_factory: PolicyFactory | str | None = None, workers: int | None = None,
                      out: Path | str | None = None, progress: bool = True, individual: int | None = None,
                      rules: str | Path | None = None, fresh: bool = False,
-                     max_chunks: int | None = None) -> Dataset:
+                     max_chunks: int | None = None, stats: dict[str, Any] | None = None) -> Dataset:
     """Run ``n_sims`` simulated talks of 12 rounds and return (and optionally write) the dataset.
 
     ``policy_factory(sim_seed) -> policy`` builds the action policy of one simulation (default:
     uniformly random); a string names a registered decision module. ``workers`` defaults to all
     cores. With ``out`` the CSV is written atomically; an interrupted run resumes from
     ``<out>.parts`` when re-run with the same arguments (``fresh=True`` discards it).
-    ``max_chunks`` stops after that many new chunks (to test interruption).
+    ``max_chunks`` stops after that many new chunks (to test interruption). ``stats``, if given,
+    receives ``worker_rss_kb``: per worker process, its resident memory after each chunk, in
+    completion order (a memory probe: it must stay flat over a long run).
     """
     if n_sims < 1:
         raise ConfigError("--sims must be at least 1")
@@ -240,18 +261,25 @@ def generate_dataset(n_sims: int, *, persona: str = "talkative", seed: int = 0,
         if pdir is not None:
             atomic_write_text(pdir / f"chunk_{chunks[i][0]:07d}.csv", format_rows(ds))
 
+    rss: dict[int, list[int]] = {}
+    if stats is not None:
+        stats["worker_rss_kb"] = rss
     with _progress(progress, n_sims, sum(chunks[i][1] for i in done)) as advance:
         if workers == 1 or len(todo) <= 1:
             for i in todo:
-                finished(i, simulate_chunk(jobs[i]))
+                ds, pid, kb = _simulate_chunk_probed(jobs[i])
+                rss.setdefault(pid, []).append(kb)
+                finished(i, ds)
                 advance(chunks[i][1])
         else:
             with _pool(min(workers, len(todo))) as pool:
-                futures = {pool.submit(simulate_chunk, jobs[i]): i for i in todo}
+                futures = {pool.submit(_simulate_chunk_probed, jobs[i]): i for i in todo}
                 try:
                     for fut in cf.as_completed(futures):
                         i = futures[fut]
-                        finished(i, fut.result())
+                        ds, pid, kb = fut.result()
+                        rss.setdefault(pid, []).append(kb)
+                        finished(i, ds)
                         advance(chunks[i][1])
                 except BaseException:
                     for f in futures:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -16,10 +17,25 @@ from framework.robot import ADAPTIVE_ACTIONS
 from simulator.dataset_generation import CHUNK_SIMS, generate_dataset, parts_dir, replay_simulation
 
 
+_STATS: dict[str, Any] = {}
+
+
 @pytest.fixture(scope="session")
 def base_dataset() -> Dataset:
     """The paper-sized base dataset: 3000 simulations x 12 rounds, generated once on both cores."""
-    return generate_dataset(3000, persona="talkative", seed=0, workers=2, progress=False)
+    return generate_dataset(3000, persona="talkative", seed=0, workers=2, progress=False, stats=_STATS)
+
+
+def test_no_memory_growth_over_36000_samples(base_dataset: Dataset) -> None:
+    """Each worker's resident memory stays flat over its ~18,000 samples (one durable_rules
+    session per sample, freed after it; a leaked session costs ~1 MB)."""
+    rss = _STATS["worker_rss_kb"]
+    assert len(rss) == 2 and sum(len(v) for v in rss.values()) == 3000 // CHUNK_SIMS
+    for pid, series in rss.items():
+        assert len(series) >= 20, (pid, series)
+        settled = series[2:]  # the first chunks load modules and compile the rules
+        growth = max(settled) - settled[0]
+        assert growth < 8_000, f"worker {pid} grew by {growth} kB over {len(series)} chunks: {series}"
 
 
 def test_base_dataset_labels_are_not_degenerate(base_dataset: Dataset) -> None:
