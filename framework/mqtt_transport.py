@@ -155,7 +155,7 @@ class MqttTransport(Transport):
         connect_timeout: float = 5.0,
         keepalive: int = 10,
         backoff_initial: float = 0.05,
-        backoff_max: float = 2.0,
+        backoff_max: float = 0.5,
         max_inflight: int = 64,
         flush_timeout: float = 2.0,
         protocol: int = 5,

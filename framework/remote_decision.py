@@ -70,7 +70,7 @@ class RemoteDecision(DecisionModule):
         clock: Clock | None = None,
         *,
         deadline_s: float = 2.0,
-        retry_s: float = 0.5,
+        retry_s: float = 0.25,
         fallback: str = "fixed",
         client_id: str | None = None,
         seed: int = 0,
