@@ -279,7 +279,8 @@ def candidate_matrix(state: Sequence[float] | np.ndarray,
 MODEL_INPUT_NAMES: tuple[str, ...] = STATE_NAMES + ("action",)
 
 
-def split_sample(vec: Sequence[float] | np.ndarray) -> tuple[RoundObservation, ExpressiveState, str, RoundObservation]:
+def split_sample(vec: Sequence[float] | np.ndarray
+                 ) -> tuple[RoundObservation, ExpressiveState, str, RoundObservation]:
     """Invert :func:`sample_vector`: ``(before, robot_before, action, after)`` from 51 columns.
 
     The 'after' observation has only its emotion and gaze shares (the other after-columns are
@@ -295,13 +296,15 @@ def split_sample(vec: Sequence[float] | np.ndarray) -> tuple[RoundObservation, E
 
     robot = ExpressiveState(
         volume=onehot("robot_state_volume_", LEVELS), speech_rate=onehot("robot_state_speech_rate_", LEVELS),
-        pitch=onehot("robot_state_pitch_", LEVELS), gesture_style=onehot("robot_state_gesture_", GESTURE_STYLES),
+        pitch=onehot("robot_state_pitch_", LEVELS),
+        gesture_style=onehot("robot_state_gesture_", GESTURE_STYLES),
         movements=col["robot_state_movements_on"] >= 0.5, gaze=col["robot_state_gaze_on"] >= 0.5,
         gaze_strategy=onehot("robot_gaze_strategy_", GAZE_STRATEGIES))
     before = RoundObservation(
         time_from_last_question=col["time_from_last_question"],
         number_of_question_asked=int(round(col["number_of_question_asked"])),
-        time_from_last_event=col["time_from_last_event"], silence_detected=int(round(col["silence_detected"])),
+        time_from_last_event=col["time_from_last_event"],
+        silence_detected=int(round(col["silence_detected"])),
         user_speech_time=col["user_speech_time"],
         emotions={e: col[f"emotion_{e}"] for e in EMOTIONS if col[f"emotion_{e}"] > 0},
         gaze={g: col[f"gaze_looking_on_{g}"] for g in GAZE_DIRECTIONS if col[f"gaze_looking_on_{g}"] > 0},

@@ -174,8 +174,8 @@ class Persona:
                 strength = max(strength, pref.strength, 0.6)
                 devs.append(f"{attr}: {pref.level} -> {level}")
             prefs[attr] = Preference(level, round(strength, 4))
-        talk = float(np.clip(self.talkativeness + rng.normal(0.0, float(self.individuals["talkativeness_sd"])),
-                             0.05, 1.0))
+        talk_sd = float(self.individuals["talkativeness_sd"])
+        talk = float(np.clip(self.talkativeness + rng.normal(0.0, talk_sd), 0.05, 1.0))
         return dataclasses.replace(self, preferences=prefs, talkativeness=round(talk, 4),
                                    individual=str(seed), deviations=tuple(devs))
 

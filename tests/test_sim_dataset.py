@@ -16,7 +16,6 @@ from framework.features import FEATURE_NAMES, LABELS
 from framework.robot import ADAPTIVE_ACTIONS
 from simulator.dataset_generation import CHUNK_SIMS, generate_dataset, parts_dir, replay_simulation
 
-
 _STATS: dict[str, Any] = {}
 
 
@@ -133,10 +132,12 @@ def test_dataset_file_round_trip_and_errors(tmp_path: Path) -> None:
     cells = lines[2].split(",")
     cells[len(FEATURE_NAMES)] = "great"
     bad.write_text("\n".join(lines[:2] + [",".join(cells)] + lines[3:]) + "\n")
-    with pytest.raises(DatasetError, match=r"bad.csv:3:\d+: label = 'great' \(expected one of bad, neutral, good"):
+    with pytest.raises(DatasetError,
+                       match=r"bad.csv:3:\d+: label = 'great' \(expected one of bad, neutral, good"):
         read_dataset(bad)
     bad.write_text(lines[0].replace("emotion_happy", "emotion_joy") + "\n")
-    with pytest.raises(DatasetError, match=r"bad.csv:1:\d+: column 9 is 'emotion_joy', expected 'emotion_happy'"):
+    with pytest.raises(DatasetError,
+                       match=r"bad.csv:1:\d+: column 9 is 'emotion_joy', expected 'emotion_happy'"):
         read_dataset(bad)
     bad.write_text("\n".join([lines[0], lines[1] + ",1"]) + "\n")
     with pytest.raises(DatasetError, match=r"bad.csv:2:1: row has 58 cells, expected 57"):

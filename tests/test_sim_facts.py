@@ -35,6 +35,7 @@ def talkative() -> RuleEngine:
     return engine_for(rules_path("talkative"))
 
 
+Pair = Callable[[], tuple[RoundObservation, RoundObservation]]
 Case = tuple[str, Callable[[], tuple[RoundObservation, RoundObservation]],
              Callable[[], tuple[RoundObservation, RoundObservation]]]
 
@@ -53,7 +54,8 @@ CASES: list[Case] = [
      lambda: (obs(), obs({"neutral": 0.5, "happy": 0.3, "sad": 0.2}))),
     ("engaged", lambda: (obs(gaze={"contact": 0.5, "left": 0.5}), obs(gaze={"contact": 0.62, "left": 0.38})),
      lambda: (obs(gaze={"contact": 0.5, "left": 0.5}), obs(gaze={"contact": 0.58, "left": 0.42}))),
-    ("distracted", lambda: (obs(gaze={"contact": 0.35, "down": 0.65}), obs(gaze={"contact": 0.28, "down": 0.72})),
+    ("distracted",
+     lambda: (obs(gaze={"contact": 0.35, "down": 0.65}), obs(gaze={"contact": 0.28, "down": 0.72})),
      lambda: (obs(gaze={"contact": 0.35, "down": 0.65}), obs(gaze={"contact": 0.32, "down": 0.68}))),
     ("gaze_improved", lambda: (obs(), obs(gaze={"contact": 0.62, "down": 0.38})),
      lambda: (obs(), obs(gaze={"contact": 0.57, "down": 0.43}))),
@@ -67,10 +69,13 @@ CASES: list[Case] = [
     ("short_answer", lambda: (obs(user_speech_time=0.1), obs()), lambda: (obs(user_speech_time=0.14), obs())),
     ("curious_user", lambda: (obs(number_of_question_asked=4), obs()),
      lambda: (obs(number_of_question_asked=3), obs())),
-    ("face_missing", lambda: (obs(triggered={"face_lost": 1}), obs()), lambda: (obs(triggered={"face_lost": 0}), obs())),
-    ("user_comfortable", lambda: (obs(), obs({"happy": 0.55, "neutral": 0.45}, {"contact": 0.62, "left": 0.38})),
+    ("face_missing", lambda: (obs(triggered={"face_lost": 1}), obs()),
+     lambda: (obs(triggered={"face_lost": 0}), obs())),
+    ("user_comfortable",
+     lambda: (obs(), obs({"happy": 0.55, "neutral": 0.45}, {"contact": 0.62, "left": 0.38})),
      lambda: (obs(), obs({"happy": 0.55, "neutral": 0.45}, {"contact": 0.55, "left": 0.45}))),
-    ("user_uncomfortable", lambda: (obs(), obs({"sad": 0.45, "neutral": 0.55}, {"contact": 0.25, "left": 0.75})),
+    ("user_uncomfortable",
+     lambda: (obs(), obs({"sad": 0.45, "neutral": 0.55}, {"contact": 0.25, "left": 0.75})),
      lambda: (obs(), obs({"sad": 0.45, "neutral": 0.55}, {"contact": 0.32, "left": 0.68}))),
     ("clear_improvement", lambda: (obs(), obs({"neutral": 0.5, "happy": 0.45, "sad": 0.05},
                                               {"contact": 0.62, "down": 0.38})),
@@ -95,9 +100,7 @@ def test_base_sample_is_calm(talkative: RuleEngine) -> None:
 
 
 @pytest.mark.parametrize("fact,hit,miss", CASES, ids=[c[0] for c in CASES])
-def test_fact_fires_and_near_miss_does_not(talkative: RuleEngine, fact: str,
-                                           hit: Callable[[], tuple[RoundObservation, RoundObservation]],
-                                           miss: Callable[[], tuple[RoundObservation, RoundObservation]]) -> None:
+def test_fact_fires_and_near_miss_does_not(talkative: RuleEngine, fact: str, hit: Pair, miss: Pair) -> None:
     before, after = hit()
     assert fact in derived(talkative, before, after)
     before, after = miss()

@@ -54,7 +54,8 @@ def test_mood_shifts_emotions() -> None:
     assert happy[hi] > sad[hi] and happy[ang] < sad[ang]
 
 
-def _rounds(persona: str, robot: ExpressiveState, n: int = 40, strategy: str = "human") -> tuple[float, float]:
+def _rounds(persona: str, robot: ExpressiveState, n: int = 40,
+            strategy: str = "human") -> tuple[float, float]:
     """Mean positive-emotion share and contact share over n answers in a fixed robot state."""
     pos, contact = [], []
     for seed in range(n):

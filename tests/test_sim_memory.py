@@ -6,7 +6,7 @@ import gc
 import resource
 import tracemalloc
 
-from simulator.dataset_generation import simulate_chunk, _Job
+from simulator.dataset_generation import _Job, simulate_chunk
 from simulator.expert_system.engine import engine_for, rules_path
 
 

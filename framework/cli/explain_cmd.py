@@ -28,7 +28,8 @@ def register(subparsers: Any) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the generated dataset (default 0)")
     p.add_argument("--sim", type=int, default=None, metavar="K", help="simulation id (meta_sim_id)")
     p.add_argument("--round", type=int, default=None, metavar="R", help="round 1..12 (meta_round)")
-    p.add_argument("--individual", type=int, default=None, metavar="SEED", help="individual (meta_individual)")
+    p.add_argument("--individual", type=int, default=None, metavar="SEED",
+                   help="individual (meta_individual)")
     p.add_argument("--sample-row", default=None, metavar="CSV:LINE", help="a row of a dataset file")
     p.add_argument("--rules", type=Path, default=None, metavar="FILE", help="rule file to use instead")
     p.set_defaults(func=run)
@@ -96,7 +97,8 @@ def run(args: argparse.Namespace) -> int:
                   f"speech {before.user_speech_time:.2f}, questions {before.number_of_question_asked}")
     console.print(f"after:  emotions {_fmt_shares(after.emotions)}; gaze {_fmt_shares(after.gaze)}")
     if truth is not None:
-        console.print(f"latent (hidden from the rules): quality {truth.quality:+.2f}, mood {truth.mood:+.2f}, "
+        console.print(f"latent (hidden from the rules): quality {truth.quality:+.2f}, "
+                      f"mood {truth.mood:+.2f}, "
                       f"comfort {truth.comfort:+.2f}")
     j = engine.judge(before, robot, action, after)
     console.print("rules fired, in order:")

@@ -30,7 +30,8 @@ def register(subparsers: Any) -> None:
                    help="persona name (talkative, reserved, anxious) or a persona .yaml file")
     p.add_argument("--out", type=Path, required=True, metavar="FILE", help="CSV file to write")
     p.add_argument("--seed", type=int, default=0, help="seed of the whole run (default 0)")
-    p.add_argument("--workers", type=int, default=None, metavar="W", help="worker processes (default: all cores)")
+    p.add_argument("--workers", type=int, default=None, metavar="W",
+                   help="worker processes (default: all cores)")
     p.add_argument("--individual", type=int, default=None, metavar="SEED",
                    help="simulate one individual sampled from the persona (preferences deviate)")
     p.add_argument("--policy", default="random", metavar="NAME",

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import functools
 import operator
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any
 
 from durable import lang
@@ -66,7 +66,7 @@ def pattern_expr(p: Pattern) -> Any:
     return expr
 
 
-def compile_rules(rf: RuleFile, name: str, actions: dict[int, Action]) -> tuple[str, dict[str, Any]]:
+def compile_rules(rf: RuleFile, name: str, actions: Mapping[int, Action]) -> tuple[str, dict[str, Any]]:
     """``(ruleset_name, definition)`` for ``host.register_rulesets({name: definition})``.
 
     ``actions[rule.index]`` is the Python callback of each rule.

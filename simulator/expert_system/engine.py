@@ -96,7 +96,8 @@ class RuleEngine:
         self._by_key.update({k: None for k in definition if k not in self._by_key})
         self._emit_json = {r.index: json.dumps({"sid": _SID, "kind": r.target})
                            for r in rules.rules if r.conclusion == "emit"}
-        self._stage_json = {lv: json.dumps({"sid": _SID, "kind": STAGE_KIND, "level": lv}) for lv in self.levels}
+        self._stage_json = {lv: json.dumps({"sid": _SID, "kind": STAGE_KIND, "level": lv})
+                            for lv in self.levels}
         self._sample_fields = sorted({t.field for r in rules.rules for p in r.patterns if "sample" in p.kinds
                                       for t in p.tests})
         self._values = self._referenced_values(rules)

@@ -304,7 +304,8 @@ def _check(rf: RuleFile) -> list[Problem]:
                     if t.field not in fields:
                         known = sorted(fields)
                         hint = (", ".join(known) if len(known) < 12 else
-                                "see docs/simulator.md (feature names, pos_after, d_contact, action, volume, ...)")
+                                "see docs/simulator.md (feature names, pos_after, d_contact, "
+                                "action, volume, ...)")
                         problems.append(Problem(rf.file, t.line, t.col,
                                                 f"{base[0]} has no field {t.field!r} (known: {hint})"))
                         continue
