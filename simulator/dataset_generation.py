@@ -182,11 +182,28 @@ def _chunks(n_sims: int) -> Iterator[tuple[int, int]]:
         yield first, min(CHUNK_SIMS, n_sims - first)
 
 
+def _policy_key(policy: object) -> str:
+    if policy is None or isinstance(policy, str):
+        return str(policy or "random")
+    if isinstance(policy, ModulePolicyFactory):
+        return repr(policy)
+    return f"{getattr(policy, '__module__', '?')}.{getattr(policy, '__qualname__', type(policy).__qualname__)}"
+
+
+def _digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+
+
 def _manifest(n_sims: int, persona: str, seed: int, individual: int | None, policy: object,
-              rules: str | None) -> dict[str, Any]:
+              rules: str | None, persona_file: str) -> dict[str, Any]:
+    """The arguments of a run, and digests of the persona and rule files it uses."""
+    from simulator.expert_system.engine import rules_path
+
+    rules_file = Path(rules) if rules is not None else rules_path(load_persona(persona).name)
     return {"version": MANIFEST_VERSION, "n_sims": n_sims, "persona": persona, "seed": seed,
-            "individual": individual, "policy": repr(policy), "rules": rules, "chunk_sims": CHUNK_SIMS,
-            "rounds": ROUNDS}
+            "individual": individual, "policy": _policy_key(policy), "rules": rules,
+            "chunk_sims": CHUNK_SIMS, "rounds": ROUNDS,
+            "persona_sha": _digest(Path(persona_file)), "rules_sha": _digest(rules_file)}
 
 
 def parts_dir(out: Path) -> Path:
@@ -230,7 +247,7 @@ def generate_dataset(n_sims: int, *, persona: str = "talkative", seed: int = 0,
     done: dict[int, Dataset] = {}
     out_p = Path(out) if out is not None else None
     pdir = parts_dir(out_p) if out_p is not None else None
-    manifest = _manifest(n_sims, persona, seed, individual, policy_factory, rules_s)
+    manifest = _manifest(n_sims, persona, seed, individual, policy_factory, rules_s, persona_obj.file)
     if pdir is not None:
         if fresh and pdir.exists():
             shutil.rmtree(pdir)
