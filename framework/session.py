@@ -111,6 +111,10 @@ def make_clock(realtime: bool, speed: float = 1.0) -> Clock:
     return WallClock(speed) if realtime else VirtualClock()
 
 
+#: Topics a robot-side run receives from the broker.
+REMOTE_TOPICS: tuple[str, ...] = ("decision/reply/#", "perception/camera/#")
+
+
 def make_transport(broker: str | None) -> Transport:
     """In-process, or MQTT to ``broker`` (imported lazily: only MQTT runs need aiomqtt)."""
     if broker is None:
@@ -122,7 +126,10 @@ def make_transport(broker: str | None) -> Transport:
             raise ConfigError("--broker: the MQTT transport (framework.mqtt_transport) is not "
                               "available in this installation") from None
         raise
-    return MqttTransport(broker)
+    # Only what this robot needs from other processes: replies of the decision service and a
+    # remote camera's perception. Subscribing to everything the local bus listens to (the log
+    # and transcript listen to '#') would mix in other robots' events on a shared broker.
+    return MqttTransport(broker, remote_topics=REMOTE_TOPICS)
 
 
 def _accepted_kwargs(factory: Callable[..., Any]) -> tuple[set[str], bool]:

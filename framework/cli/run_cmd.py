@@ -52,18 +52,22 @@ def register(subparsers: Any) -> None:
                    help="import custom actions from a module or .py file (repeatable)")
     p.add_argument("--var", action="append", default=[], metavar="K=V",
                    help="set a script variable (repeatable; V is parsed as JSON when it can be)")
+    p.add_argument("--decision-option", action="append", default=[], metavar="K=V",
+                   help="pass an option to the decision module (repeatable; V is parsed as JSON "
+                        "when it can be), e.g. --decision-option deadline_s=1.5 "
+                        "--decision-option fallback=random")
     p.add_argument("-q", "--quiet", action="store_true", help="no transcript, one summary line")
     p.set_defaults(func=run)
 
 
-def parse_vars(items: list[str]) -> dict[str, Any]:
+def parse_vars(items: list[str], flag: str = "--var") -> dict[str, Any]:
     """``k=v`` pairs; ``v`` is JSON when it parses (numbers, true, lists), else a string."""
     out: dict[str, Any] = {}
     for item in items:
         key, sep, raw = item.partition("=")
         key = key.strip()
         if not sep or not key.isidentifier():
-            raise ConfigError(f"--var {item!r}: expected NAME=VALUE with NAME an identifier")
+            raise ConfigError(f"{flag} {item!r}: expected NAME=VALUE with NAME an identifier")
         try:
             out[key] = json.loads(raw)
         except json.JSONDecodeError:
@@ -85,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
               f"(check with: hri validate {args.script})", file=sys.stderr)
         return 1
     decision_factory(args.decision)  # fail before anything starts if the module is unknown
-    options: dict[str, Any] = {}
+    options: dict[str, Any] = parse_vars(list(args.decision_option), "--decision-option")
     if args.model is not None:
         options["model"] = args.model
     if args.horizon is not None:
