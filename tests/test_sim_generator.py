@@ -140,3 +140,27 @@ def test_observation_is_noisy_so_models_cannot_be_perfect() -> None:
         u.start_talk(0, "human")
         shares.add(round(observe_answer(u.answer("q", ExpressiveState(), None)).gaze.get("contact", 0), 3))
     assert len(shares) > 5
+
+
+def test_an_individual_who_dislikes_vivid_gestures_is_judged_by_their_reactions() -> None:
+    """Individual 33 of talkative prefers calm gestures: vivid gestures now earn negative reward
+    and bad labels, although the persona (and its rule file) likes them."""
+    person = load_persona("talkative").sample_individual(33)
+    assert person.deviations == ("gesture: vivid -> calm",)
+    start = ExpressiveState(gesture_style="calm")
+    results: dict[str, tuple[list[float], list[str]]] = {}
+    for who, individual in (("persona", None), ("individual", 33)):
+        rewards, labels = [], []
+        for seed in range(40):
+            u = create_user("talkative", individual=individual, seed=seed)
+            u.start_talk(0, "human")
+            before = observe_answer(u.answer("q", start, None))
+            after = observe_answer(u.answer("q", start.apply("gesture_vivid"), "gesture_vivid"))
+            rewards.append(PAPER_REWARD(before, after))
+            labels.append(u.judge(before, start, "gesture_vivid", after))
+        results[who] = (rewards, labels)
+    assert statistics.mean(results["persona"][0]) > 1.0
+    assert statistics.mean(results["individual"][0]) < -0.5
+    persona_labels, individual_labels = results["persona"][1], results["individual"][1]
+    assert persona_labels.count("good") > 30 and persona_labels.count("bad") < 3
+    assert individual_labels.count("bad") > 15 and individual_labels.count("good") < 10
