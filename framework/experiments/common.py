@@ -123,8 +123,8 @@ PAPER = Protocol()
 #: ``--quick``: the same pipeline with counts small enough for CI (at most 3 min on 2 cores).
 QUICK = Protocol(
     sims=120,
-    experiments=16,
-    interactions=96,
+    experiments=12,
+    interactions=60,
     talks=6,
     repetitions=3,
     base_samples=300,

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from framework.experiments.claims import EXPECTED_CLAIMS, FAILS, HOLDS, NOT_EVALUATED, PARTLY, Claim
-from framework.experiments.runner import write_json_atomic
+from framework.experiments.runner import to_json, write_json_atomic
 
 #: Experiments in report order: (name, heading).
 EXPERIMENTS: tuple[tuple[str, str], ...] = (
@@ -145,6 +145,7 @@ def _cell(text: str) -> str:
 def write_report(out: Path, protocol: dict[str, Any], *, runs: list[dict[str, Any]] | None = None) -> Path:
     """Write ``out/report.md`` from the sections present; returns its path."""
     out = Path(out)
+    protocol = to_json(protocol)  # tuples -> lists, as in the sections read back from JSON
     sections = load_sections(out)
     claims = all_claims(sections)
     counts = {v: sum(c.verdict == v for c in claims) for v in (HOLDS, PARTLY, FAILS, NOT_EVALUATED)}
@@ -202,6 +203,15 @@ def write_report(out: Path, protocol: dict[str, Any], *, runs: list[dict[str, An
             continue
         L.append(f"**Protocol.** {s.get('protocol', '')}")
         L.append("")
+        own = s.get("protocol_params")
+        if own is not None and own != protocol:
+            diff = {k: v for k, v in own.items() if protocol.get(k) != v}
+            L.append(
+                f"*This section was computed by an earlier run with a different protocol "
+                f"({json.dumps(diff)}); "
+                "re-run the experiment to bring it in line.*"
+            )
+            L.append("")
         if s.get("plateau_definition"):
             L.append(f"**Plateau.** {s['plateau_definition']}")
             L.append("")

@@ -15,7 +15,7 @@ from typing import Any
 from framework.errors import ConfigError
 from framework.experiments.common import Protocol
 from framework.experiments.report import EXPERIMENTS, record_run, write_report
-from framework.experiments.runner import Runner
+from framework.experiments.runner import Runner, write_json_atomic
 
 NAMES: tuple[str, ...] = tuple(name for name, _ in EXPERIMENTS)
 
@@ -41,7 +41,10 @@ def run_experiments(
     with Runner(out, backend=backend, scheduler=scheduler, jobs=jobs, progress=progress) as runner:
         for name in names:
             module = importlib.import_module(f"framework.experiments.{name}")
-            module.run(runner, protocol)
+            section = module.run(runner, protocol)
+            # remember the protocol the section was computed with (the report flags mixed protocols)
+            section["protocol_params"] = protocol.to_dict()
+            write_json_atomic(out / name / "section.json", section)
         entry = {
             "started": started,
             "command": command,
