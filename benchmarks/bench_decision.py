@@ -7,14 +7,17 @@ held-out rows' "before" parts, 300 talks x 12 rounds). For every state, every mo
 turn (side by side, so machine noise hits all models alike); AdaBoost and KNN (30-110 ms per
 decision) on every 12th state only, to keep the run within minutes.
 
-Figures: ``decision_ms_median_<model>`` / ``decision_ms_p99_<model>`` (H=1, one batched call),
-``decision_ms_median`` / ``decision_ms_p99`` (LightGBM), ``decision_speedup_lgbm_vs_rf``,
+Figures: ``decision_ms_median_<model>`` / ``decision_ms_p99_<model>`` (H=1, one batched call);
+``decision_ms_median`` / ``decision_ms_p99`` (LightGBM); ``decision_speedup_lgbm_vs_rf``;
 ``decision_ms_median_per_action`` and ``decision_speedup_batched_vs_per_action`` (LightGBM:
-one call for 14 candidates vs the paper's loop of one call per action),
-``decision_ms_median_h3`` (beam search), ``decision_ms_h3_exhaustive`` (full enumeration of
-2,744 sequences, a few states), ``h3_beam_agreement`` (share of states where the beam chose
-the exhaustive search's first action), ``retrain_s_lgbm`` / ``retrain_s_rf`` (600 new + 2,000
-bootstrapped rows, as between talks).
+one call for 14 candidates vs the paper's loop of one call per action, same model API);
+``decision_ms_median_per_action_sklearn`` / ``decision_speedup_batched_vs_sklearn_per_action``
+(the same loop through LightGBM's scikit-learn ``LGBMClassifier.predict_proba``, trained with
+the same parameters, every 4th state); ``decision_ms_median_h3`` (beam search);
+``decision_ms_h3_exhaustive`` (full enumeration of 2,744 sequences, a few states);
+``h3_beam_agreement`` (share of states where the beam chose the exhaustive search's first
+action); ``retrain_s_lgbm`` / ``retrain_s_rf`` (600 new + 2,000 bootstrapped rows, as between
+talks).
 
 ``--quick``: 60 simulated talks, 360 decisions, 50-100 estimators, labelled by ``quick = 1``;
 its figures are not comparable with the targets.
@@ -44,7 +47,7 @@ QUICK_PARAMS: dict[str, dict[str, Any]] = {"rf": {"n_estimators": 50}, "adaboost
 SLOW_EVERY = 12
 TARGETS = {"decision_ms_median": (1.0, "max"), "decision_speedup_lgbm_vs_rf": (4.0, "min"),
            "decision_speedup_batched_vs_per_action": (5.0, "min"), "decision_ms_median_h3": (20.0, "max"),
-           "retrain_s_lgbm": (3.0, "max")}
+           "retrain_s_lgbm": (3.0, "max"), "decision_speedup_batched_vs_sklearn_per_action": (5.0, "min")}
 
 
 def _data(quick: bool) -> tuple[Dataset, UserModel | None]:
@@ -65,6 +68,27 @@ def _per_action(model: UserModel, state: np.ndarray) -> str:
         row = np.append(state, float(i)).reshape(1, -1)
         p = model.predict_proba(row)[0]
         v = p[2] - p[0]
+        if v > best_v:
+            best, best_v = a, v
+    return best
+
+
+def _sklearn_lgbm(train_ds: Dataset, quick: bool) -> Any:
+    """LightGBM through its scikit-learn API with the paper's parameters (what a per-action
+    loop in scikit-learn style calls)."""
+    import lightgbm
+
+    clf = lightgbm.LGBMClassifier(n_estimators=100 if quick else 500, learning_rate=0.4, num_leaves=80,
+                                  subsample=1.0, n_jobs=1, random_state=0, deterministic=True,
+                                  force_col_wise=True, verbose=-1)
+    return clf.fit(train_ds.model_inputs(), train_ds.y)
+
+
+def _per_action_sklearn(clf: Any, state: np.ndarray) -> str:
+    best, best_v = "", -np.inf
+    for i, a in enumerate(ADAPTIVE_ACTIONS):
+        p = clf.predict_proba(np.append(state, float(i)).reshape(1, -1))[0]
+        v = p[list(clf.classes_).index("good")] - p[list(clf.classes_).index("bad")]
         if v > best_v:
             best, best_v = a, v
     return best
@@ -101,6 +125,8 @@ def run(quick: bool = False) -> dict[str, float]:
         mod.prepare()
     times: dict[str, list[float]] = {name: [] for name in modules}
     per_action: list[float] = []
+    sk_clf = _sklearn_lgbm(train_ds, quick)
+    per_action_sk: list[float] = []
     perf = time.perf_counter
     slow = {"adaboost", "knn"}  # 30-110 ms per decision: every SLOW_EVERY-th state only
     for k, ctx in enumerate(contexts):  # side by side: every model decides on the same state in turn
@@ -113,6 +139,10 @@ def run(quick: bool = False) -> dict[str, float]:
         t0 = perf()
         _per_action(models["lgbm"], ctx.state)
         per_action.append(perf() - t0)
+        if k % 4 == 0:
+            t0 = perf()
+            _per_action_sklearn(sk_clf, ctx.state)
+            per_action_sk.append(perf() - t0)
     out: dict[str, float] = {"quick": 1.0 if quick else 0.0, "decisions": float(n_dec)}
     for name, ts in times.items():
         med, p99 = _ms(ts)
@@ -124,6 +154,9 @@ def run(quick: bool = False) -> dict[str, float]:
     out["decision_ms_median_per_action"] = _ms(per_action)[0]
     out["decision_speedup_batched_vs_per_action"] = (out["decision_ms_median_per_action"]
                                                      / out["decision_ms_median_lgbm"])
+    out["decision_ms_median_per_action_sklearn"] = _ms(per_action_sk)[0]
+    out["decision_speedup_batched_vs_sklearn_per_action"] = (out["decision_ms_median_per_action_sklearn"]
+                                                             / out["decision_ms_median_lgbm"])
     # horizon 3: beam search with the transition model
     transition = TransitionModel().fit(train_ds)
     h3 = MPCDecision(model=models["lgbm"], horizon=3, transition=transition)
