@@ -187,7 +187,8 @@ def _policy_key(policy: object) -> str:
         return str(policy or "random")
     if isinstance(policy, ModulePolicyFactory):
         return repr(policy)
-    return f"{getattr(policy, '__module__', '?')}.{getattr(policy, '__qualname__', type(policy).__qualname__)}"
+    name = getattr(policy, "__qualname__", type(policy).__qualname__)
+    return f"{getattr(policy, '__module__', '?')}.{name}"
 
 
 def _digest(path: Path) -> str:
@@ -204,6 +205,29 @@ def _manifest(n_sims: int, persona: str, seed: int, individual: int | None, poli
             "individual": individual, "policy": _policy_key(policy), "rules": rules,
             "chunk_sims": CHUNK_SIMS, "rounds": ROUNDS,
             "persona_sha": _digest(Path(persona_file)), "rules_sha": _digest(rules_file)}
+
+
+def _lock_output(out: Path) -> tuple[int, Path]:
+    """An exclusive lock on ``out`` (a lock file next to it): two runs never write one output."""
+    import fcntl
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    path = out.with_name(f".{out.name}.lock")
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        raise ConfigError(f"another 'hri generate' is writing {out} right now") from None
+    return fd, path
+
+
+def _unlock_output(fd: int, path: Path) -> None:
+    try:
+        path.unlink()
+    except OSError:
+        pass
+    os.close(fd)
 
 
 def parts_dir(out: Path) -> Path:
@@ -228,8 +252,10 @@ def generate_dataset(n_sims: int, *, persona: str = "talkative", seed: int = 0,
     cores. With ``out`` the CSV is written atomically; an interrupted run resumes from
     ``<out>.parts`` when re-run with the same arguments (``fresh=True`` discards it).
     ``max_chunks`` stops after that many new chunks (to test interruption). ``stats``, if given,
-    receives ``worker_rss_kb``: per worker process, its resident memory after each chunk, in
-    completion order (a memory probe: it must stay flat over a long run).
+    receives ``resumed_sims`` (simulations taken from an earlier, interrupted run) and
+    ``worker_rss_kb``: per worker process, its resident memory after each chunk, in completion
+    order (a memory probe: it must stay flat over a long run). Two runs never write the same
+    output at once (a lock file next to it).
     """
     if n_sims < 1:
         raise ConfigError("--sims must be at least 1")
@@ -247,69 +273,76 @@ def generate_dataset(n_sims: int, *, persona: str = "talkative", seed: int = 0,
     done: dict[int, Dataset] = {}
     out_p = Path(out) if out is not None else None
     pdir = parts_dir(out_p) if out_p is not None else None
-    manifest = _manifest(n_sims, persona, seed, individual, policy_factory, rules_s, persona_obj.file)
-    if pdir is not None:
-        if fresh and pdir.exists():
-            shutil.rmtree(pdir)
-        mpath = pdir / "manifest.json"
-        if pdir.exists():
-            try:
-                old = json.loads(mpath.read_text())
-            except (OSError, ValueError):
-                old = None
-            if old != manifest:
-                raise ConfigError(f"{pdir} holds an unfinished run with other arguments ({old}); re-run "
-                                  "with the same arguments to resume it, or pass --fresh to discard it")
-            for i, (first, _) in enumerate(chunks):
-                cp = pdir / f"chunk_{first:07d}.csv"
-                if cp.exists():
-                    done[i] = read_dataset(cp)
-        else:
-            pdir.mkdir(parents=True)
-            atomic_write_text(mpath, json.dumps(manifest, indent=1, sort_keys=True) + "\n")
-    todo = [i for i in range(len(chunks)) if i not in done]
-    if max_chunks is not None:
-        todo = todo[:max_chunks]
-    jobs = {i: _Job(persona, individual, seed, chunks[i][0], chunks[i][1], policy_factory, rules_s)
-            for i in todo}
-
-    def finished(i: int, ds: Dataset) -> None:
-        done[i] = ds
+    lock = _lock_output(out_p) if out_p is not None else None
+    try:
+        manifest = _manifest(n_sims, persona, seed, individual, policy_factory, rules_s, persona_obj.file)
         if pdir is not None:
-            atomic_write_text(pdir / f"chunk_{chunks[i][0]:07d}.csv", format_rows(ds))
-
-    rss: dict[int, list[int]] = {}
-    if stats is not None:
-        stats["worker_rss_kb"] = rss
-    with _progress(progress, n_sims, sum(chunks[i][1] for i in done)) as advance:
-        if workers == 1 or len(todo) <= 1:
-            for i in todo:
-                ds, pid, kb = _simulate_chunk_probed(jobs[i])
-                rss.setdefault(pid, []).append(kb)
-                finished(i, ds)
-                advance(chunks[i][1])
-        else:
-            with _pool(min(workers, len(todo))) as pool:
-                futures = {pool.submit(_simulate_chunk_probed, jobs[i]): i for i in todo}
+            if fresh and pdir.exists():
+                shutil.rmtree(pdir)
+            mpath = pdir / "manifest.json"
+            if pdir.exists():
                 try:
-                    for fut in cf.as_completed(futures):
-                        i = futures[fut]
-                        ds, pid, kb = fut.result()
-                        rss.setdefault(pid, []).append(kb)
-                        finished(i, ds)
-                        advance(chunks[i][1])
-                except BaseException:
-                    for f in futures:
-                        f.cancel()
-                    raise
-    if len(done) < len(chunks):  # stopped early (max_chunks): the chunks so far, in order
-        return Dataset.concat(done[i] for i in sorted(done))
-    ds = Dataset.concat(done[i] for i in range(len(chunks)))
-    if out_p is not None:
-        atomic_write_text(out_p, format_rows(ds))
-        if pdir is not None:
-            shutil.rmtree(pdir, ignore_errors=True)
-    return ds
+                    old = json.loads(mpath.read_text())
+                except (OSError, ValueError):
+                    old = None
+                if old != manifest:
+                    raise ConfigError(f"{pdir} holds an unfinished run with other arguments ({old}); re-run "
+                                      "with the same arguments to resume it, or pass --fresh to discard it")
+                for i, (first, _) in enumerate(chunks):
+                    cp = pdir / f"chunk_{first:07d}.csv"
+                    if cp.exists():
+                        done[i] = read_dataset(cp)
+            else:
+                pdir.mkdir(parents=True)
+                atomic_write_text(mpath, json.dumps(manifest, indent=1, sort_keys=True) + "\n")
+        todo = [i for i in range(len(chunks)) if i not in done]
+        if stats is not None:
+            stats["resumed_sims"] = sum(chunks[i][1] for i in done)
+        if max_chunks is not None:
+            todo = todo[:max_chunks]
+        jobs = {i: _Job(persona, individual, seed, chunks[i][0], chunks[i][1], policy_factory, rules_s)
+                for i in todo}
+
+        def finished(i: int, ds: Dataset) -> None:
+            done[i] = ds
+            if pdir is not None:
+                atomic_write_text(pdir / f"chunk_{chunks[i][0]:07d}.csv", format_rows(ds))
+
+        rss: dict[int, list[int]] = {}
+        if stats is not None:
+            stats["worker_rss_kb"] = rss
+        with _progress(progress, n_sims, sum(chunks[i][1] for i in done)) as advance:
+            if workers == 1 or len(todo) <= 1:
+                for i in todo:
+                    ds, pid, kb = _simulate_chunk_probed(jobs[i])
+                    rss.setdefault(pid, []).append(kb)
+                    finished(i, ds)
+                    advance(chunks[i][1])
+            else:
+                with _pool(min(workers, len(todo))) as pool:
+                    futures = {pool.submit(_simulate_chunk_probed, jobs[i]): i for i in todo}
+                    try:
+                        for fut in cf.as_completed(futures):
+                            i = futures[fut]
+                            ds, pid, kb = fut.result()
+                            rss.setdefault(pid, []).append(kb)
+                            finished(i, ds)
+                            advance(chunks[i][1])
+                    except BaseException:
+                        for f in futures:
+                            f.cancel()
+                        raise
+        if len(done) < len(chunks):  # stopped early (max_chunks): the chunks so far, in order
+            return Dataset.concat(done[i] for i in sorted(done))
+        ds = Dataset.concat(done[i] for i in range(len(chunks)))
+        if out_p is not None:
+            atomic_write_text(out_p, format_rows(ds))
+            if pdir is not None:
+                shutil.rmtree(pdir, ignore_errors=True)
+        return ds
+    finally:
+        if lock is not None:
+            _unlock_output(*lock)
 
 
 class _progress:
@@ -324,6 +357,7 @@ class _progress:
 
     def __enter__(self) -> Callable[[int], None]:
         if self.enabled:
+            from rich.console import Console
             from rich.progress import (
                 BarColumn,
                 MofNCompleteColumn,
@@ -332,8 +366,10 @@ class _progress:
                 TimeElapsedColumn,
                 TimeRemainingColumn,
             )
+
             self._p = Progress(TextColumn("simulations"), BarColumn(), MofNCompleteColumn(),
-                               TimeElapsedColumn(), TimeRemainingColumn(), transient=False)
+                               TimeElapsedColumn(), TimeRemainingColumn(), transient=False,
+                               console=Console(stderr=True))
             self._p.start()
             self._task = self._p.add_task("sims", total=self.total, completed=self.completed)
 

@@ -176,3 +176,17 @@ def test_no_stray_files(tmp_path: Path) -> None:
     out = tmp_path / "x.csv"
     generate_dataset(1, out=out, workers=1, progress=False)
     assert sorted(os.listdir(tmp_path)) == ["x.csv"]
+
+
+def test_two_runs_never_write_one_output(tmp_path: Path) -> None:
+    from simulator.dataset_generation import _lock_output, _unlock_output
+
+    out = tmp_path / "locked.csv"
+    held = _lock_output(out)  # as if another 'hri generate' were running
+    try:
+        with pytest.raises(ConfigError, match="another 'hri generate' is writing"):
+            generate_dataset(1, out=out, workers=1, progress=False)
+    finally:
+        _unlock_output(*held)
+    generate_dataset(1, out=out, workers=1, progress=False)
+    assert out.exists()

@@ -84,12 +84,17 @@ def run(args: argparse.Namespace) -> int:
         policy = ModulePolicyFactory(args.policy, _options(args.policy_option))
     console = Console(stderr=True)
     t0 = time.perf_counter()
+    stats: dict[str, Any] = {}
     ds = generate_dataset(args.sims, persona=args.persona, seed=args.seed, policy_factory=policy,
                           workers=args.workers, out=args.out, progress=not args.no_progress,
-                          individual=args.individual, rules=args.rules, fresh=args.fresh)
+                          individual=args.individual, rules=args.rules, fresh=args.fresh, stats=stats)
     dt = time.perf_counter() - t0
+    resumed = int(stats.get("resumed_sims", 0))
+    if resumed:
+        console.print(f"resumed an interrupted run: {resumed} of {args.sims} simulations were already done")
     counts = ds.label_counts()
     shares = ", ".join(f"{k} {v / max(1, len(ds)):.1%}" for k, v in counts.items())
+    new = len(ds) - 12 * resumed
     console.print(f"wrote {len(ds)} samples ({args.sims} simulations) to {args.out} in {dt:.1f} s "
-                  f"({len(ds) / max(dt, 1e-9):.0f} samples/s); labels: {shares}")
+                  f"({new / max(dt, 1e-9):.0f} new samples/s); labels: {shares}")
     return 0
