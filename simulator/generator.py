@@ -181,19 +181,22 @@ class Generator:
         g_dt = 1.0 / float(g["rate_hz"])
         n_g = max(1, int(end / g_dt))
         dirs, self.gaze_state = chain.sample(rng, self.gaze_state, n_g, p.noise["gaze_confusion"])
-        for j, d_i in enumerate(dirs):
-            tj = j * g_dt
-            if not (lost_from <= tj <= lost_to):
-                events.append((tj, _GAZE_EVENTS[d_i]))
+        ge = _GAZE_EVENTS
+        if face_lost:
+            events += [(j * g_dt, ge[d_i]) for j, d_i in enumerate(dirs)
+                       if not (lost_from <= j * g_dt <= lost_to)]
+        else:
+            events += [(j * g_dt, ge[d_i]) for j, d_i in enumerate(dirs)]
         e = p.emotions
         e_dt = 1.0 / float(e["rate_hz"])
         n_e = max(3, int(end / e_dt))
         e_dt = min(e_dt, end / n_e)
         dist = emotion_distribution(e, mood)
-        for j, e_i in enumerate(sample_emotions(rng, dist, n_e, p.noise["emotion_confusion"])):
-            tj = j * e_dt
-            if not (lost_from <= tj <= lost_to):
-                events.append((min(end, tj + 0.5 * e_dt), _EMOTION_EVENTS[e_i]))
+        ee = _EMOTION_EVENTS
+        half = 0.5 * e_dt
+        events += [(min(end, j * e_dt + half), ee[e_i])
+                   for j, e_i in enumerate(sample_emotions(rng, dist, n_e, p.noise["emotion_confusion"]))
+                   if not (lost_from <= j * e_dt <= lost_to)]
 
         events.sort(key=lambda te: te[0])
         events.append((end, SilenceDetected(source="sim", duration=silence_s)))
