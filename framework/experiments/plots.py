@@ -46,7 +46,7 @@ def box_plot(
     """Box plots of each group, in the mapping's order (highlighted groups filled darker)."""
     names = list(groups)
     data = [np.asarray(groups[n], dtype=float) for n in names]
-    fig, ax = plt.subplots(figsize=(max(5.0, 1.0 + 0.9 * len(names)), 4.2))
+    fig, ax = plt.subplots(figsize=(max(5.0, 1.5 + 1.1 * len(names)), 4.4))
     bp = ax.boxplot(
         data,
         tick_labels=names,
@@ -60,6 +60,8 @@ def box_plot(
         box.set_facecolor("#4c72b0" if name in highlight else "#c6d4e8")
     ax.set_title(title)
     ax.set_ylabel(ylabel)
+    if len(names) > 4:
+        plt.setp(ax.get_xticklabels(), rotation=20, ha="right")
     if log:
         ax.set_yscale("log")
     ax.grid(axis="y", alpha=0.3)
@@ -111,6 +113,8 @@ def grouped_bars(values: Mapping[str, Mapping[str, float]], path: Path, *, title
         ys = [values[m].get(v, np.nan) for m in models]
         ax.bar(x + (i - (len(variants) - 1) / 2) * width, ys, width, label=v)
     ax.set_xticks(x, models)
+    if len(models) > 4:
+        plt.setp(ax.get_xticklabels(), rotation=20, ha="right")
     ax.set_title(title)
     ax.set_ylabel(ylabel)
     ax.grid(axis="y", alpha=0.3)

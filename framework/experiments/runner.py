@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import os
 import tempfile
 import time
@@ -213,13 +214,18 @@ class Runner(AbstractContextManager["Runner"]):
             raise ConfigError(
                 "--backend dask needs dask[distributed] (pip install 'dask[distributed]')"
             ) from e
+        logging.getLogger("distributed").setLevel(logging.WARNING)  # no INFO chatter on the console
         try:
             if self.scheduler:
                 self._client = self._stack.enter_context(Client(self.scheduler, timeout=self.connect_timeout))
             else:
                 cluster = self._stack.enter_context(
                     LocalCluster(
-                        n_workers=self.jobs, threads_per_worker=1, processes=True, dashboard_address=None
+                        n_workers=self.jobs,
+                        threads_per_worker=1,
+                        processes=True,
+                        dashboard_address=None,
+                        silence_logs=logging.WARNING,
                     )
                 )
                 self._client = self._stack.enter_context(Client(cluster))
