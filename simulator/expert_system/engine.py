@@ -12,16 +12,17 @@ Evaluation of a sample:
 durable_rules' traps (SPEC section 5) are handled here:
 
 * at most 1024 live sessions per ruleset: every sample uses the same session id, and the
-  session is deleted after the sample, also after errors, so memory stays bounded (and the
-  a session in which no rule fired first runs a hidden no-op closing rule: ``delete_state``
-  on a session in which no rule action ran crashes durable_rules 2.0.28 with a segfault);
+  session is deleted after the sample, also after errors, so memory stays bounded;
+* ``delete_state`` on a session in which no rule action ran crashes durable_rules 2.0.28
+  (segfault / abort): such a session first runs a hidden no-op closing rule;
 * one registration per ruleset name per Host: each engine has its own private ``Host``
   (with durable's background dispatch timers disabled: everything runs synchronously);
 * exceptions inside rule actions are swallowed by durable_rules' Python layer: the engine
   drives durable's core directly, so an action's exception propagates; the action is
   abandoned and a :class:`~framework.errors.RuleError` names the rule and its line;
-* ``MessageNotHandledException``: a base fact no rule looks at is fine (skipped); a sample that
-  reaches no label raises :class:`RuleError`, never a silent default.
+* ``MessageNotHandledException`` (an assert no rule takes): a hidden sink rule takes every
+  fact kind, so it cannot happen (durable_rules also crashed in ``delete_state`` after one); a
+  sample that reaches no label raises :class:`RuleError`, never a silent default.
 """
 
 from __future__ import annotations
