@@ -257,10 +257,15 @@ def write_report(out: Path, protocol: dict[str, Any], *, runs: list[dict[str, An
             f"{k}: {v['computed']} computed / {v['reused']} reused in {v['wall_s']:.1f} s"
             for k, v in r.get("parts", {}).items()
         )
+        load = r.get("load_average")
+        load_s = (
+            f", 1-min load average {load[0]} at start / {load[1]} at end on {env['cores']} cores"
+            if load
+            else ""
+        )
         L.append(
             f"- Run {r.get('started', '')}: `{r.get('command', '')}`, backend {r.get('backend', '')}, "
-            "wall time "
-            f"{r.get('wall_s', 0.0):.1f} s ({parts})"
+            f"wall time {r.get('wall_s', 0.0):.1f} s{load_s} ({parts})"
         )
     L.append("")
     L.append(f"Report written {time.strftime('%Y-%m-%d %H:%M:%S')}.")

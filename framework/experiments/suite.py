@@ -7,6 +7,7 @@ reproduction and the single experiments run exactly the same code.
 from __future__ import annotations
 
 import importlib
+import os
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -37,6 +38,7 @@ def run_experiments(
         raise ConfigError(f"unknown experiment(s) {', '.join(unknown)} (known: {', '.join(NAMES)})")
     out = Path(out)
     started = time.strftime("%Y-%m-%d %H:%M:%S")
+    load_start = _load()
     t0 = time.perf_counter()
     with Runner(out, backend=backend, scheduler=scheduler, jobs=jobs, progress=progress) as runner:
         for name in names:
@@ -51,6 +53,7 @@ def run_experiments(
             "backend": runner.description,
             "wall_s": time.perf_counter() - t0,
             "experiments": list(names),
+            "load_average": [load_start, _load()],
             "parts": {
                 k: {"computed": v.computed, "reused": v.reused, "wall_s": v.wall_s}
                 for k, v in runner.stats.items()
@@ -59,3 +62,11 @@ def run_experiments(
     runs = record_run(out, entry)
     path = write_report(out, protocol.to_dict(), runs=runs)
     return path, entry
+
+
+def _load() -> float:
+    """The 1-minute load average (other work on the machine makes runs slower; the report shows it)."""
+    try:
+        return round(os.getloadavg()[0], 2)
+    except OSError:  # pragma: no cover - not on every platform
+        return -1.0
