@@ -24,7 +24,8 @@ def register(subparsers: Any) -> None:
         description="Explain the expert system's label of one sample: either re-simulate simulation "
                     "--sim of a dataset generated with --seed and take round --round (1..12), or read "
                     "the row at LINE of a dataset CSV (--sample-row FILE:LINE, LINE as in an editor).")
-    p.add_argument("--persona", default="talkative", metavar="NAME", help="persona (default talkative)")
+    p.add_argument("--persona", default=None, metavar="NAME",
+                   help="persona (default: the row's meta_persona with --sample-row, else talkative)")
     p.add_argument("--seed", type=int, default=0, help="seed of the generated dataset (default 0)")
     p.add_argument("--sim", type=int, default=None, metavar="K", help="simulation id (meta_sim_id)")
     p.add_argument("--round", type=int, default=None, metavar="R", help="round 1..12 (meta_round)")
@@ -40,7 +41,7 @@ def _fmt_shares(d: Any) -> str:
     return ", ".join(f"{k} {v:.2f}" for k, v in items) or "-"
 
 
-def _row(spec: str) -> tuple[Any, str]:
+def _row(spec: str) -> tuple[Any, str, str]:
     from framework.dataset import read_dataset
 
     path_s, sep, line_s = spec.rpartition(":")
@@ -50,7 +51,7 @@ def _row(spec: str) -> tuple[Any, str]:
     ds = read_dataset(path_s)
     if not 2 <= line <= len(ds) + 1:
         raise ConfigError(f"{path_s}: line {line} is not a data row (rows are on lines 2..{len(ds) + 1})")
-    return ds.X[line - 2], str(ds.y[line - 2])
+    return ds.X[line - 2], str(ds.y[line - 2]), str(ds.meta["persona"][line - 2])
 
 
 def run(args: argparse.Namespace) -> int:
@@ -60,14 +61,19 @@ def run(args: argparse.Namespace) -> int:
     from simulator.personas import load_persona
 
     console = Console(highlight=False)
-    persona = load_persona(args.persona)
-    engine = engine_for(args.rules if args.rules is not None else rules_path(persona.name))
-    truth = None
-    recorded: str | None = None
+    row: tuple[Any, str, str] | None = None
     if args.sample_row is not None:
         if args.sim is not None or args.round is not None:
             raise ConfigError("give either --sample-row or --sim/--round, not both")
-        vec, recorded = _row(args.sample_row)
+        row = _row(args.sample_row)
+    persona_name = args.persona or (row[2] if row is not None and row[2] else "talkative")
+    args.persona = persona_name
+    persona = load_persona(persona_name)
+    engine = engine_for(args.rules if args.rules is not None else rules_path(persona.name))
+    truth = None
+    recorded: str | None = None
+    if row is not None:
+        vec, recorded, _ = row
         before, robot, action, after = split_sample(vec)
         console.print(f"[bold]{args.sample_row}[/bold] (persona {persona.name}, rules {engine.rules.file})")
     else:
