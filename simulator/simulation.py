@@ -66,9 +66,11 @@ def simulate_talk(user: SimulatedUser, policy: Policy, *, rounds: int = 12, gaze
         action = policy(ctx).action
         new_state = state.apply(action)
         after = observe_answer(user.answer(prompt(r), new_state, action))
-        label = user.judge(before, state, action, after)
+        features = sample_vector(before, state, action, after)
+        judge_features = getattr(user, "judge_features", None)  # skips recomputing the vector
+        label = (judge_features(before, state, action, after, features) if judge_features is not None
+                 else user.judge(before, state, action, after))
         samples.append(Sample(round=r, before=before, robot_before=state, action=action, after=after,
-                              label=label, reward=reward(before, after),
-                              features=sample_vector(before, state, action, after)))
+                              label=label, reward=reward(before, after), features=features))
         before, state = after, new_state
     return samples

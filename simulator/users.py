@@ -8,6 +8,7 @@ produce the same rounds and labels.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 from framework.features import RoundObservation
 from framework.robot import ExpressiveState
@@ -50,6 +51,13 @@ class PersonaUser(SimulatedUser):
     def judge(self, before: RoundObservation, robot_before: ExpressiveState, action: str,
               after: RoundObservation) -> str:
         j = self.rules.judge(before, robot_before, action, after)
+        self.last_judgement = j
+        return j.label
+
+    def judge_features(self, before: RoundObservation, robot_before: ExpressiveState, action: str,
+                       after: RoundObservation, features: Any) -> str:
+        """:meth:`judge` with the sample's 51-column vector already computed (batch path)."""
+        j = self.rules.judge(before, robot_before, action, after, features)
         self.last_judgement = j
         return j.label
 

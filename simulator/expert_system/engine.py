@@ -211,9 +211,12 @@ class RuleEngine:
         return Judgement(label=deciding.target, fired=list(self._fired), deciding=deciding, facts=sample)
 
     def judge(self, before: RoundObservation, robot_before: ExpressiveState, action: str,
-              after: RoundObservation) -> Judgement:
-        """The label (with its trace) of ``action`` taken in ``robot_before`` between two rounds."""
-        fields = sample_fields(before, robot_before, action, after)
+              after: RoundObservation, features: Any = None) -> Judgement:
+        """The label (with its trace) of ``action`` taken in ``robot_before`` between two rounds.
+
+        ``features`` may pass the sample's 51-column vector when the caller has computed it.
+        """
+        fields = sample_fields(before, robot_before, action, after, features)
         extra = (share_facts("emotion", after.emotions) + share_facts("emotion_before", before.emotions)
                  + share_facts("gaze", after.gaze))
         return self.evaluate_facts(fields, extra)

@@ -19,6 +19,8 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from framework.events import EMOTIONS, GAZE_DIRECTIONS, GAZE_STRATEGIES
 from framework.features import FEATURE_NAMES, RoundObservation, sample_vector
 from framework.robot import ADAPTIVE_ACTIONS, GESTURE_STYLES, LEVELS, ExpressiveState
@@ -75,16 +77,22 @@ BASE_FACTS: dict[str, dict[str, tuple[str, ...] | None]] = {
 }
 
 
+_NUMERIC_INDEX = np.array([i for i, n in enumerate(FEATURE_NAMES) if n != "action"])
+_NUMERIC_NAMES = tuple(FEATURE_NAMES[i] for i in _NUMERIC_INDEX)
+
+
 def _onoff(b: bool) -> str:
     return "on" if b else "off"
 
 
 def sample_fields(before: RoundObservation, robot: ExpressiveState, action: str,
-                  after: RoundObservation) -> dict[str, Any]:
-    """The fields of the ``sample`` fact (numbers rounded to 6 decimals, as in the dataset)."""
-    vec = sample_vector(before, robot, action, after)
-    d: dict[str, Any] = {n: round(float(v), 6) for n, v in zip(FEATURE_NAMES, vec, strict=True)
-                         if n != "action"}
+                  after: RoundObservation, features: np.ndarray | None = None) -> dict[str, Any]:
+    """The fields of the ``sample`` fact (numbers rounded to 6 decimals, as in the dataset).
+
+    ``features`` is the sample's 51-column vector if the caller has it already.
+    """
+    vec = sample_vector(before, robot, action, after) if features is None else features
+    d: dict[str, Any] = dict(zip(_NUMERIC_NAMES, np.round(vec[_NUMERIC_INDEX], 6).tolist(), strict=True))
     eb, ea = before.emotions, after.emotions
     pos_b = sum(float(eb.get(e, 0.0)) for e in POSITIVE)
     neg_b = sum(float(eb.get(e, 0.0)) for e in NEGATIVE)
