@@ -3,9 +3,9 @@
 Full run: the base dataset and LightGBM model from the default cache
 (:func:`framework.model_cache.ensure_default_model`, 3000 simulated talks), every other model
 trained with the paper's hyper-parameters on the same 75% split; 3,600 decision states (the
-held-out rows' "before" parts, 300 talks x 12 rounds). For every state, every model decides in
-turn (side by side, so machine noise hits all models alike); AdaBoost and KNN (30-110 ms per
-decision) on every 12th state only, to keep the run within minutes.
+held-out rows' "before" parts, 300 talks x 12 rounds). The models take turns in blocks of 50
+decisions (side by side, so machine noise hits all models alike); AdaBoost and KNN (30-110 ms
+per decision) decide on every 12th state only, to keep the run within minutes.
 
 Figures: ``decision_ms_median_<model>`` / ``decision_ms_p99_<model>`` (H=1, one batched call);
 ``decision_ms_median`` / ``decision_ms_p99`` (LightGBM); ``decision_speedup_lgbm_vs_rf``;
@@ -43,6 +43,11 @@ from framework.user_models import UserModel, load_model
 MODELS = ("random", "one_rule", "dt", "knn", "lgbm", "rf", "adaboost")
 QUICK_PARAMS: dict[str, dict[str, Any]] = {"rf": {"n_estimators": 50}, "adaboost": {"n_estimators": 100},
                                            "lgbm": {"n_estimators": 100}}
+#: Models take turns in blocks of this many decisions: side by side in one run (machine noise
+#: hits all alike), but each model runs warm, as on a robot that runs one model. (Alternating
+#: every single decision made LightGBM 30-40% slower: RF, AdaBoost and KNN evict its trees
+#: from the CPU caches.)
+BLOCK = 50
 #: AdaBoost and KNN decide on every 12th state (300 of 3,600), the others on all of them.
 SLOW_EVERY = 12
 TARGETS = {"decision_ms_median": (1.0, "max"), "decision_speedup_lgbm_vs_rf": (4.0, "min"),
@@ -129,20 +134,24 @@ def run(quick: bool = False) -> dict[str, float]:
     per_action_sk: list[float] = []
     perf = time.perf_counter
     slow = {"adaboost", "knn"}  # 30-110 ms per decision: every SLOW_EVERY-th state only
-    for k, ctx in enumerate(contexts):  # side by side: every model decides on the same state in turn
+    for start in range(0, len(contexts), BLOCK):  # side by side, block by block
+        block = list(enumerate(contexts))[start:start + BLOCK]
         for name, mod in modules.items():
-            if name in slow and k % SLOW_EVERY:
-                continue
+            for k, ctx in block:
+                if name in slow and k % SLOW_EVERY:
+                    continue
+                t0 = perf()
+                decide_now(mod, ctx)
+                times[name].append(perf() - t0)
+        for _, ctx in block:
             t0 = perf()
-            decide_now(mod, ctx)
-            times[name].append(perf() - t0)
-        t0 = perf()
-        _per_action(models["lgbm"], ctx.state)
-        per_action.append(perf() - t0)
-        if k % 4 == 0:
-            t0 = perf()
-            _per_action_sklearn(sk_clf, ctx.state)
-            per_action_sk.append(perf() - t0)
+            _per_action(models["lgbm"], ctx.state)
+            per_action.append(perf() - t0)
+        for k, ctx in block:
+            if k % 4 == 0:
+                t0 = perf()
+                _per_action_sklearn(sk_clf, ctx.state)
+                per_action_sk.append(perf() - t0)
     out: dict[str, float] = {"quick": 1.0 if quick else 0.0, "decisions": float(n_dec)}
     for name, ts in times.items():
         med, p99 = _ms(ts)

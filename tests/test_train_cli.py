@@ -32,7 +32,7 @@ def test_train_prints_metrics_and_writes_the_model(data_file: Path, tmp_path: Pa
         assert word in text
     loaded = load_model(out)
     meta = loaded.metadata
-    assert meta["seed"] == 1 and meta["rows"] == 1800 and meta["dataset"] == str(data_file)
+    assert meta["seed"] == 1 and meta["rows"] == 1800 and meta["dataset"] == str(data_file.resolve())
     assert meta["train_rows"] + meta["test_rows"] == 1800
     assert abs(meta["test_rows"] / 1800 - 0.25) < 0.05
     assert meta["metrics"]["confusion"] and 0 <= meta["metrics"]["macro_f1"] <= 1

@@ -69,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
     ds = read_dataset(args.data)
     try:
         result = train_model(ds, args.model, params, outliers=args.outliers, seed=args.seed,
-                             test_size=None if args.all_data else 0.25, source=str(args.data),
+                             test_size=None if args.all_data else 0.25, source=str(args.data.resolve()),
                              progress=not args.no_progress and not args.json, console=err)
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"cannot train {args.model!r} with {params}: {exc}") from None
