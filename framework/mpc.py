@@ -27,10 +27,11 @@ A custom cost is any callable ``cost(proba, states, next_states, reward) -> scor
 work) searches action sequences: a :class:`~framework.transition_model.TransitionModel`
 predicts the state each action leads to, step ``d`` is discounted by ``discount**d``, and a
 beam search keeps the ``beam_width`` best partial sequences at each depth. All candidates of
-one depth are scored in a single batched model call, so H=3 with the default beam of 8 costs
-14 + 112 + 112 predicted rows instead of the 2,744 sequences (3,010 rows) of full enumeration.
-(On the simulated talkative user, beam 8 chose the same first action as exhaustive search in
-28 of 30 states with a mean value loss of 0.003; beam 4 in 20 of 30.)
+one depth are scored in a single batched model call, so H=3 with the default beam of 4 costs
+14 + 56 + 56 predicted rows instead of the 2,744 sequences (3,010 rows) of full enumeration.
+With the default LightGBM model on 30 held-out states, H=3 chose the exhaustive search's first
+action with beam 2 / 4 / 6 / 8 in 63 / 83 / 93 / 93% of the states, losing 0.08 / 0.005 /
+0.0002 / 0.0002 of plan value, in 10 / 17 / 25 / 26 ms (exhaustive: 280 ms).
 ``beam_width=None`` enumerates exhaustively (:func:`plan`, used by the tests to check the beam).
 
 ``decide`` never suspends: it is pure computation, so :func:`framework.decision.decide_now`
@@ -143,7 +144,7 @@ class Plan:
 def plan(model: UserModel, state: np.ndarray, candidates: Sequence[str], *, horizon: int = 1,
          cost: CostFunction | None = None, reward: RewardFunction = PAPER_REWARD,
          transition: TransitionModel | None = None, discount: float = 0.9,
-         beam_width: int | None = 8) -> Plan:
+         beam_width: int | None = 4) -> Plan:
     """Search action sequences of length ``horizon`` (beam search; exhaustive if ``beam_width``
     is None). Every depth is one batched ``predict_proba`` call over all expansions."""
     cost = cost or QualityCost()
@@ -246,7 +247,7 @@ class MPCDecision(DecisionModule):
                  adapt: bool = False, seed: int = 0, reward: RewardFunction | dict[str, Any] | None = None,
                  base_dataset: str | Path | Dataset | None = None, cost: str | CostFunction = "quality",
                  label_values: dict[str, float] | None = None, discount: float = 0.9,
-                 beam_width: int | None = 8, transition: TransitionModel | None = None,
+                 beam_width: int | None = 4, transition: TransitionModel | None = None,
                  adapt_strategy: str = "retrain", adapt_options: dict[str, Any] | None = None,
                  reward_label_threshold: float = 0.5, trust: bool = False, progress: bool = True,
                  bus: Any = None, clock: Clock | None = None, person: str = "") -> None:

@@ -71,9 +71,9 @@ def test_strategies_build_a_working_model(strategy: str, base: Any) -> None:
         assert isinstance(adapted, VotingEnsemble) and len(adapted.members_) == 3  # base + 2 talks
     if strategy == "continue":
         assert isinstance(adapted, LightGBMModel)
-        assert adapted.booster_.num_trees() == model.booster_.num_trees() + 2 * 5 * 3  # type: ignore[attr-defined]
+        assert adapted.booster_.num_trees() == model.booster_.num_trees() + 2 * 5 * 3
     if strategy == "refit":
-        assert adapted.booster_.num_trees() == model.booster_.num_trees()  # type: ignore[attr-defined]
+        assert adapted.booster_.num_trees() == model.booster_.num_trees()
 
 
 def test_weights_and_bootstrap_sizes(base: Any) -> None:

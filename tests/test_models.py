@@ -107,10 +107,10 @@ def test_lightgbm_continue_and_refit(data: tuple[np.ndarray, ...]) -> None:
 def test_one_rule_uses_one_column(data: tuple[np.ndarray, ...]) -> None:
     Xtr, ytr, Xte, yte = data
     model = make_user_model("one_rule").fit(Xtr, ytr)
-    assert model.rule_feature  # type: ignore[attr-defined]
+    assert model.rule_feature
     # predictions depend on that column only
     X2 = Xte.copy()
-    other = [j for j in range(X2.shape[1]) if j != model.feature_]  # type: ignore[attr-defined]
+    other = [j for j in range(X2.shape[1]) if j != model.feature_]
     X2[:, other] = 0.0
     assert np.array_equal(model.predict_proba(X2), model.predict_proba(Xte))
     assert evaluate(model, Xte, yte).accuracy > 0.3
