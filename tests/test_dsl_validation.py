@@ -59,7 +59,9 @@ EXPECTED: dict[str, list[str]] = {
     "object_tag.yaml": [
         "object_tag.yaml:4:10: YAML tag 'tag:yaml.org,2002:python/object/apply:os.system' is not allowed: "
         "scripts are data, tags that construct objects are refused"],
-    "alias_bomb.yaml": ["alias_bomb.yaml:4:46: document expands to more than 200000 nodes (alias expansion); refusing to load"],
+    "alias_bomb.yaml": [
+        "alias_bomb.yaml:4:46: document expands to more than 200000 nodes (alias expansion); refusing to load"
+    ],
     "deep_nesting.yaml": ["deep_nesting.yaml:4:68: document nested deeper than 64 levels"],
     "bad_include.yaml": [
         "bad_include.yaml:4:14: cannot include 'missing/file.yaml': no such file ({DATA}/missing/file.yaml)",
