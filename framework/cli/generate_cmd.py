@@ -14,6 +14,7 @@ from typing import Any
 
 from rich.console import Console
 
+from framework.cli.options import parse_key_values
 from framework.errors import ConfigError
 
 
@@ -45,20 +46,6 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=run)
 
 
-def _options(items: list[str]) -> dict[str, Any]:
-    import json
-
-    out: dict[str, Any] = {}
-    for item in items:
-        key, sep, raw = item.partition("=")
-        if not sep or not key.strip().isidentifier():
-            raise ConfigError(f"--policy-option {item!r}: expected NAME=VALUE")
-        try:
-            out[key.strip()] = json.loads(raw)
-        except json.JSONDecodeError:
-            out[key.strip()] = raw
-    return out
-
 
 def _load_builtin_modules() -> None:
     """Import the project's decision-module packages that register themselves on import."""
@@ -81,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
     if args.policy != "random" or args.policy_option:
         _load_builtin_modules()
         DECISION_MODULES.get(args.policy)  # ConfigError naming the known modules
-        policy = ModulePolicyFactory(args.policy, _options(args.policy_option))
+        policy = ModulePolicyFactory(args.policy, parse_key_values(args.policy_option, "--policy-option"))
     console = Console(stderr=True)
     t0 = time.perf_counter()
     stats: dict[str, Any] = {}

@@ -8,13 +8,13 @@ as JSON Lines, and is reproducible byte for byte with ``--seed``. Ctrl-C stops i
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 from typing import Any
 
 from rich.console import Console
 
+from framework.cli.options import parse_key_values
 from framework.errors import ConfigError
 from framework.events import GAZE_STRATEGIES
 
@@ -60,20 +60,6 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=run)
 
 
-def parse_vars(items: list[str], flag: str = "--var") -> dict[str, Any]:
-    """``k=v`` pairs; ``v`` is JSON when it parses (numbers, true, lists), else a string."""
-    out: dict[str, Any] = {}
-    for item in items:
-        key, sep, raw = item.partition("=")
-        key = key.strip()
-        if not sep or not key.isidentifier():
-            raise ConfigError(f"{flag} {item!r}: expected NAME=VALUE with NAME an identifier")
-        try:
-            out[key] = json.loads(raw)
-        except json.JSONDecodeError:
-            out[key] = raw
-    return out
-
 
 def run(args: argparse.Namespace) -> int:
     from framework.session import Session, SessionConfig, decision_factory, load_action_modules
@@ -89,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
               f"(check with: hri validate {args.script})", file=sys.stderr)
         return 1
     decision_factory(args.decision)  # fail before anything starts if the module is unknown
-    options: dict[str, Any] = parse_vars(list(args.decision_option), "--decision-option")
+    options: dict[str, Any] = parse_key_values(args.decision_option, "--decision-option")
     if args.model is not None:
         options["model"] = args.model
     if args.horizon is not None:
@@ -104,7 +90,8 @@ def run(args: argparse.Namespace) -> int:
                         decision_options=options, talks=args.talks, persona=args.persona,
                         individual=args.individual, log=args.log, transcript=not args.quiet,
                         broker=args.broker, actions_modules=list(args.actions),
-                        variables=parse_vars(args.var), gaze_strategy=args.gaze_strategy, console=console)
+                        variables=parse_key_values(args.var, "--var"), gaze_strategy=args.gaze_strategy,
+                        console=console)
     session = Session(cfg)
     result = session.run()
     if session.transcript is not None:

@@ -16,6 +16,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from framework.cli.options import parse_key_values
 from framework.errors import ConfigError
 
 
@@ -87,18 +88,6 @@ def _need_service(args: argparse.Namespace) -> int:
     return 2
 
 
-def _options(items: list[str]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for item in items:
-        key, sep, raw = item.partition("=")
-        if not sep or not key.strip().isidentifier():
-            raise ConfigError(f"--option {item!r}: expected NAME=VALUE")
-        try:
-            out[key.strip()] = json.loads(raw)
-        except json.JSONDecodeError:
-            out[key.strip()] = raw
-    return out
-
 
 def serve_decision(args: argparse.Namespace) -> int:
     from framework.bus import EventBus
@@ -106,7 +95,7 @@ def serve_decision(args: argparse.Namespace) -> int:
     from framework.decision_service import DecisionService
     from framework.mqtt_transport import MqttTransport
 
-    options = _options(args.option)
+    options = parse_key_values(args.option, "--option")
     if args.adapt:
         options["adapt"] = True
     if args.module == "mpc" and args.model is None:

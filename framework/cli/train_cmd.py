@@ -15,6 +15,7 @@ from typing import Any
 
 from rich.console import Console
 
+from framework.cli.options import parse_key_values
 from framework.errors import ConfigError
 
 
@@ -42,19 +43,6 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=run)
 
 
-def parse_params(items: list[str]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for item in items:
-        key, sep, raw = item.partition("=")
-        key = key.strip()
-        if not sep or not key.isidentifier():
-            raise ConfigError(f"--param {item!r}: expected NAME=VALUE")
-        try:
-            out[key] = json.loads(raw)
-        except json.JSONDecodeError:
-            out[key] = raw
-    return out
-
 
 def run(args: argparse.Namespace) -> int:
     from framework.dataset import read_dataset
@@ -63,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.model not in USER_MODELS:
         raise ConfigError(f"unknown user model {args.model!r} (known: {', '.join(USER_MODELS)})")
-    params = parse_params(args.param)
+    params = parse_key_values(args.param, "--param")
     console = Console(highlight=False)
     err = Console(stderr=True, highlight=False)
     ds = read_dataset(args.data)

@@ -1,0 +1,28 @@
+"""Argument helpers shared by the sub-commands."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterable
+from typing import Any
+
+from framework.errors import ConfigError
+
+
+def parse_key_values(items: Iterable[str], flag: str) -> dict[str, Any]:
+    """``NAME=VALUE`` pairs given with ``flag`` (repeatable) as a dict.
+
+    VALUE is parsed as JSON when it can be (numbers, ``true``, lists, objects), else taken as
+    text; NAME must be an identifier. A malformed item is a one-line :class:`ConfigError`.
+    """
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, raw = item.partition("=")
+        key = key.strip()
+        if not sep or not key.isidentifier():
+            raise ConfigError(f"{flag} {item!r}: expected NAME=VALUE with NAME an identifier")
+        try:
+            out[key] = json.loads(raw)
+        except json.JSONDecodeError:
+            out[key] = raw
+    return out
