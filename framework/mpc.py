@@ -34,6 +34,14 @@ action with beam 2 / 4 / 6 / 8 in 63 / 83 / 93 / 93% of the states, losing 0.08 
 0.0002 / 0.0002 of plan value, in 10 / 17 / 25 / 26 ms (exhaustive: 280 ms).
 ``beam_width=None`` enumerates exhaustively (:func:`plan`, used by the tests to check the beam).
 
+**Compiled LightGBM** (``compiled``): LightGBM models can be scored by the same trees compiled
+to machine code with lleaves (:mod:`framework.user_models.compiled`; the same probabilities bit
+for bit, ~2x faster). ``"auto"`` (default) uses the compiled version when the compiled-model
+cache has it and, for a model loaded from a file, starts compiling it in the background (a
+separate low-priority process, ``hri compile-model``) so that later runs use it; ``"always"``
+compiles now if needed (blocking; also every adapted model); ``"never"`` keeps LightGBM's own
+predict. Models other than LightGBM are unaffected.
+
 ``decide`` never suspends: it is pure computation, so :func:`framework.decision.decide_now`
 drives it without an event loop. The :class:`~framework.decision.Decision` carries every
 candidate's score and predicted label probabilities (shown in the transcript) and, for H>1,
@@ -51,7 +59,7 @@ import logging
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -69,6 +77,15 @@ log = logging.getLogger(__name__)
 
 CostFunction = Callable[[np.ndarray, np.ndarray, "np.ndarray | None", RewardFunction], np.ndarray]
 DEFAULT_LABEL_VALUES: dict[str, float] = {"bad": -1.0, "neutral": 0.0, "good": 1.0}
+
+
+class Predictor(Protocol):
+    """What the search needs of a model: label probabilities in ``LABELS`` order."""
+
+    def predict_proba(self, X: Any) -> np.ndarray: ...
+
+
+COMPILED_MODES = ("auto", "always", "never")
 
 
 @dataclass(frozen=True)
@@ -141,7 +158,7 @@ class Plan:
     model_calls: int
 
 
-def plan(model: UserModel, state: np.ndarray, candidates: Sequence[str], *, horizon: int = 1,
+def plan(model: UserModel | Predictor, state: np.ndarray, candidates: Sequence[str], *, horizon: int = 1,
          cost: CostFunction | None = None, reward: RewardFunction = PAPER_REWARD,
          transition: TransitionModel | None = None, discount: float = 0.9,
          beam_width: int | None = 4) -> Plan:
@@ -238,7 +255,8 @@ class MPCDecision(DecisionModule):
     LightGBM model (:func:`framework.model_cache.ensure_default_model`). ``reward``: a
     :class:`RewardFunction` or a mapping ``{"alpha": {...}, "beta": {...}}`` of per-user
     coefficients. ``adapt_strategy`` / ``adapt_options``: see :mod:`framework.adaptation`.
-    ``trust``: allow loading pickled model files that fail the safety checks.
+    ``trust``: allow loading pickled model files that fail the safety checks. ``compiled``:
+    ``"auto"``, ``"always"`` or ``"never"`` (see module docs; never changes results).
     """
 
     name = "mpc"
@@ -250,7 +268,8 @@ class MPCDecision(DecisionModule):
                  beam_width: int | None = 4, transition: TransitionModel | None = None,
                  adapt_strategy: str = "retrain", adapt_options: dict[str, Any] | None = None,
                  reward_label_threshold: float = 0.5, trust: bool = False, progress: bool = True,
-                 bus: Any = None, clock: Clock | None = None, person: str = "") -> None:
+                 bus: Any = None, clock: Clock | None = None, person: str = "",
+                 compiled: str = "auto") -> None:
         self.model = model
         self.horizon = horizon
         self.adapt = adapt
@@ -270,6 +289,7 @@ class MPCDecision(DecisionModule):
         self.bus = bus
         self.clock = clock
         self.person = person
+        self.compiled = compiled
         self._ready = False
 
     # -- setup -------------------------------------------------------------------------
@@ -291,9 +311,13 @@ class MPCDecision(DecisionModule):
             raise ConfigError(f"MPC discount must be in (0, 1] (got {self.discount!r})")
         if self.beam_width is not None and int(self.beam_width) < 1:
             raise ConfigError(f"MPC beam_width must be >= 1 (got {self.beam_width!r})")
+        if self.compiled not in COMPILED_MODES:
+            raise ConfigError(f"MPC compiled must be one of {', '.join(COMPILED_MODES)} "
+                              f"(got {self.compiled!r})")
         self._cost = make_cost(self.cost, self.label_values)
         self._reward = self._make_reward()
         meta: dict[str, Any] = {}
+        model_path: Path | None = None
         if isinstance(self.model, UserModel):
             if not hasattr(self.model, "n_features_in_"):
                 raise ConfigError("MPC: the user model passed in is not fitted")
@@ -306,7 +330,9 @@ class MPCDecision(DecisionModule):
                 path = ensure_default_model(progress=self.progress)
             loaded = load_model(path, trust=self.trust)
             self._model, meta = loaded.model, loaded.metadata
+            model_path = Path(path)
         self._model_meta = meta
+        self._predictor: UserModel | Predictor = self._scorer(self._model, model_path)
         self._base: Dataset | None = self._load_base(meta)
         self._transition = self.transition
         needs = self.horizon > 1 or bool(getattr(self._cost, "needs_transition", False))
@@ -361,6 +387,33 @@ class MPCDecision(DecisionModule):
                 return None
         return read_dataset(src)
 
+    def _scorer(self, model: UserModel, path: Path | None = None) -> UserModel | Predictor:
+        """What scores the candidates: the compiled LightGBM when wanted and available, else
+        the model itself (see ``compiled`` in the module docs)."""
+        if self.compiled == "never" or getattr(model, "booster_", None) is None:
+            return model
+        from framework.user_models.compiled import CompiledLightGBM, lleaves_available
+
+        if not lleaves_available():
+            if self.compiled == "always":
+                log.warning("MPC compiled='always' but lleaves is not importable: using LightGBM")
+            return model
+        compiled = CompiledLightGBM.for_model(model, compile=self.compiled == "always")
+        if compiled is not None:
+            log.info("MPC scores with %s", compiled.describe())
+            return compiled
+        if path is not None:
+            from framework.user_models.compiled import compile_in_background
+
+            compile_in_background(path)
+        return model
+
+    @property
+    def predictor(self) -> UserModel | Predictor:
+        """What scores candidates now (the user model or its compiled version)."""
+        self.prepare()
+        return self._predictor
+
     @property
     def user_model(self) -> UserModel:
         """The model used for the next decision (the adapted one after adaptation)."""
@@ -371,12 +424,12 @@ class MPCDecision(DecisionModule):
     def adaptive_decision(self, context: DecisionContext) -> np.ndarray:
         """Predicted label probabilities (k x 3) for every candidate, in one batched call."""
         self.prepare()
-        return self._model.predict_proba(candidate_matrix(context.state, context.candidates))
+        return self._predictor.predict_proba(candidate_matrix(context.state, context.candidates))
 
     def get_best_action(self, context: DecisionContext) -> Decision:
         """Search (greedy for H=1, beam for H>1) and return the best action with all scores."""
         self.prepare()
-        result = plan(self._model, context.state, context.candidates, horizon=self.horizon,
+        result = plan(self._predictor, context.state, context.candidates, horizon=self.horizon,
                       cost=self._cost, reward=self._reward, transition=self._transition,
                       discount=self.discount, beam_width=self.beam_width)
         cands = list(context.candidates)
@@ -419,6 +472,7 @@ class MPCDecision(DecisionModule):
         self.prepare()
         if self._adapter is not None:
             self._model = self._adapter.adapt(talk)
+            self._predictor = self._scorer(self._model) if self.compiled == "always" else self._model
         return self._model
 
     async def end_talk(self, talk: int) -> None:
