@@ -55,6 +55,7 @@ starts with it.
 
 from __future__ import annotations
 
+import copy
 import logging
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -390,7 +391,19 @@ class MPCDecision(DecisionModule):
     def _scorer(self, model: UserModel, path: Path | None = None) -> UserModel | Predictor:
         """What scores the candidates: the compiled LightGBM when wanted and available, else
         the model itself (see ``compiled`` in the module docs)."""
-        if self.compiled == "never" or getattr(model, "booster_", None) is None:
+        if self.compiled == "never":
+            return model
+        from framework.adaptation import OptimisticModel
+
+        if isinstance(model, OptimisticModel) and getattr(model.model, "booster_", None) is not None:
+            assert model.model is not None
+            inner = self._scorer(model.model, path)  # an adapted LightGBM, made optimistic
+            if inner is model.model:
+                return model
+            wrapper = copy.copy(model)  # shares the adapter's live try counts
+            wrapper.model = inner  # type: ignore[assignment]
+            return wrapper
+        if getattr(model, "booster_", None) is None:
             return model
         from framework.user_models.compiled import CompiledLightGBM, lleaves_available
 
