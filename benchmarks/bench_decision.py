@@ -8,12 +8,19 @@ decisions (side by side, so machine noise hits all models alike); AdaBoost and K
 per decision) decide on every 12th state only, to keep the run within minutes.
 
 Figures: ``decision_ms_median_<model>`` / ``decision_ms_p99_<model>`` (H=1, one batched call);
-``decision_ms_median`` / ``decision_ms_p99`` (LightGBM); ``decision_speedup_lgbm_vs_rf``;
-``decision_ms_median_per_action`` and ``decision_speedup_batched_vs_per_action`` (LightGBM:
-one call for 14 candidates vs the paper's loop of one call per action, same model API);
+LightGBM twice, side by side: ``..._lgbm_booster`` (LightGBM's own predict) and
+``..._lgbm_compiled`` (the same trees compiled with lleaves,
+:mod:`framework.user_models.compiled`; ``lgbm_compile_s`` its compile time, measured now or
+recorded in the cache entry, ``lgbm_compile_from_cache``); ``decision_ms_median`` /
+``decision_ms_p99`` / ``decision_ms_median_lgbm`` are the path ``hri run`` uses by default
+(compiled when lleaves is available, ``lgbm_default_compiled``); ``decision_speedup_lgbm_vs_rf``;
+``decision_ms_median_per_action[_booster|_compiled]`` and
+``decision_speedup_batched_vs_per_action[_booster|_compiled]`` (one call for 14 candidates vs
+the paper's loop of one call per action through the same predictor; unsuffixed = default path);
 ``decision_ms_median_per_action_sklearn`` / ``decision_speedup_batched_vs_sklearn_per_action``
 (the same loop through LightGBM's scikit-learn ``LGBMClassifier.predict_proba``, trained with
-the same parameters, every 4th state); ``decision_ms_median_h3`` (beam search);
+the same parameters, every 4th state); ``decision_ms_median_h3`` (beam search, default path;
+``..._h3_booster`` on every 3rd state);
 ``decision_ms_h3_exhaustive`` (full enumeration of 2,744 sequences, a few states);
 ``h3_beam_agreement`` (share of states where the beam chose the exhaustive search's first
 action); ``retrain_s_lgbm`` / ``retrain_s_rf`` (600 new + 2,000 bootstrapped rows, as between
@@ -39,6 +46,7 @@ from framework.robot import ADAPTIVE_ACTIONS
 from framework.training import split_dataset, train_model
 from framework.transition_model import TransitionModel
 from framework.user_models import UserModel, load_model
+from framework.user_models.compiled import CompiledLightGBM
 
 MODELS = ("random", "one_rule", "dt", "knn", "lgbm", "rf", "adaboost")
 QUICK_PARAMS: dict[str, dict[str, Any]] = {"rf": {"n_estimators": 50}, "adaboost": {"n_estimators": 100},
@@ -66,7 +74,7 @@ def _data(quick: bool) -> tuple[Dataset, UserModel | None]:
     return read_dataset(default_dataset_path()), load_model(path).model
 
 
-def _per_action(model: UserModel, state: np.ndarray) -> str:
+def _per_action(model: Any, state: np.ndarray) -> str:
     """The paper's loop: one prediction per candidate action."""
     best, best_v = "", -np.inf
     for i, a in enumerate(ADAPTIVE_ACTIONS):
@@ -125,11 +133,26 @@ def run(quick: bool = False) -> dict[str, float]:
         models[name] = train_model(train_ds, name, params, seed=0, test_size=None,
                                    transition=False).model
         train_s[name] = time.perf_counter() - t0
-    modules = {name: MPCDecision(model=m) for name, m in models.items()}
+    t0 = time.perf_counter()
+    compiled = CompiledLightGBM.for_model(models["lgbm"])  # from the cache if compiled before
+    compile_s = time.perf_counter() - t0
+    if compiled is not None and compiled.from_cache and compiled.cache_path is not None:
+        import json
+
+        meta = json.loads(compiled.cache_path.with_suffix(".json").read_text(encoding="utf-8"))
+        compile_s = float(meta["compile_s"])
+    modules = {name: MPCDecision(model=m, compiled="never") for name, m in models.items()}
+    modules["lgbm_booster"] = modules.pop("lgbm")
+    if compiled is not None:
+        modules["lgbm_compiled"] = MPCDecision(model=models["lgbm"], compiled="always")
     for mod in modules.values():
         mod.prepare()
+    default = "lgbm_compiled" if compiled is not None else "lgbm_booster"
+    predictors: dict[str, Any] = {"lgbm_booster": models["lgbm"]}
+    if compiled is not None:
+        predictors["lgbm_compiled"] = compiled
     times: dict[str, list[float]] = {name: [] for name in modules}
-    per_action: list[float] = []
+    per_action: dict[str, list[float]] = {name: [] for name in predictors}
     sk_clf = _sklearn_lgbm(train_ds, quick)
     per_action_sk: list[float] = []
     perf = time.perf_counter
@@ -143,10 +166,11 @@ def run(quick: bool = False) -> dict[str, float]:
                 t0 = perf()
                 decide_now(mod, ctx)
                 times[name].append(perf() - t0)
-        for _, ctx in block:
-            t0 = perf()
-            _per_action(models["lgbm"], ctx.state)
-            per_action.append(perf() - t0)
+        for name, predictor in predictors.items():
+            for _, ctx in block:
+                t0 = perf()
+                _per_action(predictor, ctx.state)
+                per_action[name].append(perf() - t0)
         for k, ctx in block:
             if k % 4 == 0:
                 t0 = perf()
@@ -157,10 +181,18 @@ def run(quick: bool = False) -> dict[str, float]:
         med, p99 = _ms(ts)
         out[f"decision_ms_median_{name}"] = med
         out[f"decision_ms_p99_{name}"] = p99
-    out["decision_ms_median"] = out["decision_ms_median_lgbm"]
-    out["decision_ms_p99"] = out["decision_ms_p99_lgbm"]
+    out["lgbm_default_compiled"] = float(compiled is not None)
+    out["lgbm_compile_s"] = compile_s if compiled is not None else float("nan")
+    out["lgbm_compile_from_cache"] = float(compiled is not None and compiled.from_cache)
+    out["decision_ms_median_lgbm"] = out["decision_ms_median"] = out[f"decision_ms_median_{default}"]
+    out["decision_ms_p99_lgbm"] = out["decision_ms_p99"] = out[f"decision_ms_p99_{default}"]
     out["decision_speedup_lgbm_vs_rf"] = out["decision_ms_median_rf"] / out["decision_ms_median_lgbm"]
-    out["decision_ms_median_per_action"] = _ms(per_action)[0]
+    for name, ts in per_action.items():
+        suffix = name.removeprefix("lgbm")
+        out[f"decision_ms_median_per_action{suffix}"] = _ms(ts)[0]
+        out[f"decision_speedup_batched_vs_per_action{suffix}"] = (
+            out[f"decision_ms_median_per_action{suffix}"] / out[f"decision_ms_median_{name}"])
+    out["decision_ms_median_per_action"] = out[f"decision_ms_median_per_action{default.removeprefix('lgbm')}"]
     out["decision_speedup_batched_vs_per_action"] = (out["decision_ms_median_per_action"]
                                                      / out["decision_ms_median_lgbm"])
     out["decision_ms_median_per_action_sklearn"] = _ms(per_action_sk)[0]
@@ -168,19 +200,26 @@ def run(quick: bool = False) -> dict[str, float]:
                                                              / out["decision_ms_median_lgbm"])
     # horizon 3: beam search with the transition model
     transition = TransitionModel().fit(train_ds)
-    h3 = MPCDecision(model=models["lgbm"], horizon=3, transition=transition)
+    h3 = MPCDecision(model=models["lgbm"], horizon=3, transition=transition,
+                     compiled="always" if compiled is not None else "never")
+    h3_booster = MPCDecision(model=models["lgbm"], horizon=3, transition=transition, compiled="never")
     h3_ctx = contexts[: (60 if quick else 600)]
-    h3_times = []
-    for ctx in h3_ctx:
+    h3_times, h3_booster_times = [], []
+    for i, ctx in enumerate(h3_ctx):
         t0 = perf()
         decide_now(h3, ctx)
         h3_times.append(perf() - t0)
+        if i % 3 == 0:
+            t0 = perf()
+            decide_now(h3_booster, ctx)
+            h3_booster_times.append(perf() - t0)
     out["decision_ms_median_h3"] = _ms(h3_times)[0]
+    out["decision_ms_median_h3_booster"] = _ms(h3_booster_times)[0]
     agree, ex_times = 0, []
     ex_ctx = contexts[:: max(1, len(contexts) // (5 if quick else 20))][: 5 if quick else 20]
     for ctx in ex_ctx:
         t0 = perf()
-        full = plan(models["lgbm"], ctx.state, ADAPTIVE_ACTIONS, horizon=3, transition=transition,
+        full = plan(predictors[default], ctx.state, ADAPTIVE_ACTIONS, horizon=3, transition=transition,
                     beam_width=None)
         ex_times.append(perf() - t0)
         agree += ADAPTIVE_ACTIONS[full.sequence[0]] == decide_now(h3, ctx).action
@@ -201,6 +240,10 @@ def run(quick: bool = False) -> dict[str, float]:
     p = models["lgbm"].predict_proba(candidate_matrix(ctx.state))
     out["per_action_agrees"] = float(ADAPTIVE_ACTIONS[int(np.argmax(p[:, 2] - p[:, 0]))]
                                      == _per_action(models["lgbm"], ctx.state))
+    if compiled is not None:  # the compiled predictor gives LightGBM's numbers exactly
+        X = np.vstack([candidate_matrix(c.state) for c in contexts[:200]])
+        out["lgbm_compiled_exact"] = float(np.array_equal(compiled.predict_proba(X),
+                                                          models["lgbm"].predict_proba(X)))
     for key, (target, kind) in TARGETS.items():
         out[f"{key}_target"] = target
         met = out[key] <= target if kind == "max" else out[key] >= target
