@@ -18,6 +18,19 @@ these strategies (:data:`STRATEGIES`):
     Keeps the trees and re-estimates the leaf values on the person's samples plus the
     bootstrap (``Booster.refit``, ``refit_decay``). Other models fall back to ``retrain``.
 
+**Exploration** (``exploration`` > 0, the default in adaptation mode). A greedy MPC on a model
+trained on the persona never tries an action the persona dislikes, so it can never learn that
+*this* person likes it (e.g. calm gestures for a talkative person who dislikes vivid ones).
+From the first adapted model on, the model the MPC scores with is an :class:`OptimisticModel`:
+for an action that would change the robot's state (``louder`` at ``high`` volume would not),
+the predicted probabilities are mixed with a certain ``good`` reaction,
+``p' = (1 - b) p + b e_good`` with ``b = exploration / sqrt(1 + n)``, where ``n`` is how often
+this person has already experienced that action change the robot's state (counted live,
+including the current talk). Rarely tried actions look better than the model thinks; the
+optimism fades as the person's reactions to them are learned. This is deterministic (it needs
+no random draws), so the same seed still gives the same run. ``exploration=0`` gives the
+paper's plain greedy MPC on the adapted model.
+
 :meth:`Adapter.adapt` is plain blocking computation; the decision module runs it through
 ``clock.run_blocking`` so the event loop (and the robot) keeps running in wall-clock time, and
 it runs inline - deterministically - in virtual time. The bootstrap is seeded by
@@ -36,7 +49,8 @@ from sklearn.base import clone
 
 from framework.dataset import Dataset
 from framework.errors import ConfigError
-from framework.features import N_STATE
+from framework.features import N_STATE, STATE_NAMES
+from framework.robot import ADAPTIVE_ACTIONS
 from framework.user_models.base import UserModel, encode_labels, register_user_model
 from framework.user_models.paper import LightGBMModel
 
@@ -44,6 +58,76 @@ log = logging.getLogger(__name__)
 
 STRATEGIES: tuple[str, ...] = ("retrain", "ensemble", "continue", "refit")
 N_INPUT = N_STATE + 1
+
+#: When an action leaves the robot's state unchanged: action -> (state column, value). An action
+#: is a no-op exactly when ``row[column] == value`` (``nothing`` always is; see tests).
+_NOOP_WHEN: dict[str, tuple[str, float]] = {
+    "louder": ("robot_state_volume_high", 1.0), "quieter": ("robot_state_volume_low", 1.0),
+    "gesture_normal": ("robot_state_gesture_normal", 1.0),
+    "gesture_calm": ("robot_state_gesture_calm", 1.0),
+    "gesture_vivid": ("robot_state_gesture_vivid", 1.0),
+    "faster": ("robot_state_speech_rate_high", 1.0), "slower": ("robot_state_speech_rate_low", 1.0),
+    "pitch_higher": ("robot_state_pitch_high", 1.0), "pitch_lower": ("robot_state_pitch_low", 1.0),
+    "movements_on": ("robot_state_movements_on", 1.0), "movements_off": ("robot_state_movements_on", 0.0),
+    "gaze_on": ("robot_state_gaze_on", 1.0), "gaze_off": ("robot_state_gaze_on", 0.0),
+}
+_NOOP_COL = np.array([STATE_NAMES.index(_NOOP_WHEN[a][0]) if a in _NOOP_WHEN else 0
+                      for a in ADAPTIVE_ACTIONS], dtype=np.int64)
+_NOTHING = ADAPTIVE_ACTIONS.index("nothing")
+_NOOP_VAL = np.array([_NOOP_WHEN[a][1] if a in _NOOP_WHEN else np.nan for a in ADAPTIVE_ACTIONS])
+
+
+def changes_state(X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For model-input rows (37 state columns + action index): the action indices, and whether
+    each row's action changes the robot's expressive state."""
+    X = np.asarray(X, dtype=np.float64).reshape(-1, N_INPUT)
+    acts = X[:, N_STATE].astype(np.int64)
+    cur = X[np.arange(len(X)), _NOOP_COL[acts]]
+    return acts, (np.round(cur) != _NOOP_VAL[acts]) & (acts != _NOTHING)
+
+
+class OptimisticModel(UserModel):
+    """A fitted user model made optimistic about actions this person has rarely experienced.
+
+    ``predict_proba`` mixes the wrapped model's probabilities with a certain ``good`` reaction,
+    with weight ``exploration / sqrt(1 + n_a)`` for rows whose action ``a`` changes the robot's
+    state (``n_a``: how often this person experienced that; ``counts`` is shared with the
+    :class:`Adapter` and grows during the talk). Rows whose action would change nothing keep
+    the wrapped model's prediction. Not registered: it only exists inside an adaptation.
+    """
+
+    name = "optimistic"
+
+    def __init__(self, model: UserModel | None = None, counts: np.ndarray | None = None,
+                 exploration: float = 0.5) -> None:
+        self.model = model
+        self.counts = counts
+        self.exploration = exploration
+
+    @classmethod
+    def of(cls, model: UserModel, counts: np.ndarray, exploration: float) -> OptimisticModel:
+        opt = cls(model=model, counts=counts, exploration=exploration)
+        opt.classes_ = model.classes_
+        opt.n_features_in_ = model.n_features_in_
+        return opt
+
+    def _fit(self, X: np.ndarray, y: np.ndarray, sample_weight: np.ndarray | None) -> None:
+        raise TypeError("OptimisticModel wraps a fitted model; fit the wrapped model instead")
+
+    def bonus(self, X: np.ndarray) -> np.ndarray:
+        """The optimism weight ``b`` of every row (0 for rows whose action changes nothing)."""
+        assert self.counts is not None
+        acts, eff = changes_state(X)
+        b = self.exploration / np.sqrt(1.0 + self.counts[acts])
+        return np.where(eff, np.minimum(1.0, b), 0.0)
+
+    def _predict_proba(self, X: np.ndarray) -> np.ndarray:
+        assert self.model is not None
+        p = np.asarray(self.model.predict_proba(X), dtype=np.float64)
+        b = self.bonus(X)[:, None]
+        good = np.zeros_like(p)
+        good[:, encode_labels(["good"])[0]] = 1.0
+        return (1.0 - b) * p + b * good
 
 
 @register_user_model
@@ -86,12 +170,13 @@ class AdaptationConfig:
     base_samples: int = 2000
     continue_rounds: int = 50
     refit_decay: float = 0.9
+    exploration: float = 0.5
 
     def __post_init__(self) -> None:
         if self.strategy not in STRATEGIES:
             raise ConfigError(f"unknown adaptation strategy {self.strategy!r} "
                               f"(known: {', '.join(STRATEGIES)})")
-        if self.base_samples < 0 or self.new_weight < 0 or self.base_weight < 0:
+        if self.base_samples < 0 or self.new_weight < 0 or self.base_weight < 0 or self.exploration < 0:
             raise ConfigError("adaptation sizes and weights must be non-negative")
 
     @classmethod
@@ -114,7 +199,11 @@ class Adapter:
         self.base = base
         self.config = config or AdaptationConfig()
         self.seed = seed
+        #: the learned model (base, then adapted); :meth:`adapt` returns it, optimistic if exploring
         self.current: UserModel = base_model
+        #: per action (ADAPTIVE_ACTIONS order): how often this person experienced it change the
+        #: robot's state (live: updated by :meth:`add`)
+        self.tries = np.zeros(len(ADAPTIVE_ACTIONS), dtype=np.float64)
         self._X: list[np.ndarray] = []
         self._y: list[np.ndarray] = []
         self._talk_X: list[np.ndarray] = []
@@ -130,6 +219,14 @@ class Adapter:
         X = np.asarray(inputs, dtype=np.float64).reshape(-1, N_INPUT)
         self._talk_X.append(X)
         self._talk_y.append(encode_labels(np.asarray(labels).reshape(-1)))
+        acts, eff = changes_state(X)
+        np.add.at(self.tries, acts[eff], 1.0)
+
+    def _for_decisions(self, model: UserModel) -> UserModel:
+        """The model the MPC scores with: ``model``, optimistic while exploring."""
+        if self.config.exploration <= 0:
+            return model
+        return OptimisticModel.of(model, self.tries, self.config.exploration)
 
     def _bootstrap(self, talk: int) -> tuple[np.ndarray, np.ndarray]:
         n = self.config.base_samples
@@ -158,7 +255,7 @@ class Adapter:
         self._talk_X, self._talk_y = [], []
         all_X, all_y = np.vstack(self._X), np.concatenate(self._y)
         if len(all_y) == 0:
-            return self.current
+            return self._for_decisions(self.current)
         strategy = self.config.strategy
         base = self.base_model
         if strategy in ("continue", "refit") and not isinstance(base, LightGBMModel):
@@ -171,7 +268,7 @@ class Adapter:
             model = clone(base).fit(X, y, sample_weight=w)
         elif strategy == "ensemble":
             if len(talk_y) == 0:
-                return self.current
+                return self._for_decisions(self.current)
             X, y, w = self._training_set(talk_X, talk_y, talk)
             member = clone(base).fit(X, y, sample_weight=w)
             previous = (self.current.members_ if isinstance(self.current, VotingEnsemble)
@@ -190,4 +287,4 @@ class Adapter:
             model = refit
         self.current = model
         self.talks_adapted += 1
-        return model
+        return self._for_decisions(model)

@@ -32,6 +32,9 @@ from framework.yaml_loader import load_yaml
 
 PERSONA_DIR = Path(__file__).with_name("personas")
 PERSONA_SCHEMA_VERSION = 1
+#: Strength of a flipped preference, relative to the persona's strongest one (see
+#: :meth:`Persona.sample_individual`); ``individuals.flip_strength`` overrides it.
+DEFAULT_FLIP_STRENGTH = 2.0
 
 #: Preference attributes: name -> the ordered levels (an ordinal scale: one step off is half as bad).
 PREFERENCE_LEVELS: dict[str, tuple[str, ...]] = {
@@ -81,7 +84,8 @@ PERSONA_SCHEMA: dict[str, Any] = _obj({
                    "face_lost_rate": _num01}),
     "individuals": _obj({"flips": {"type": "array", "items": {"type": "integer", "minimum": 0},
                                    "minItems": 2, "maxItems": 2},
-                         "strength_sd": _nonneg, "talkativeness_sd": _nonneg}),
+                         "strength_sd": _nonneg, "talkativeness_sd": _nonneg, "flip_strength": _nonneg},
+                        required=["flips", "strength_sd", "talkativeness_sd"]),
 }, required=["version", "name", "talkativeness", "speech", "question_rate", "emotions", "gaze",
              "preferences", "reaction", "noise", "individuals"])
 
@@ -159,6 +163,8 @@ class Persona:
         attrs = list(self.preferences)
         flip = set(rng.choice(len(attrs), size=min(n_flip, len(attrs)), replace=False).tolist())
         sd = float(self.individuals["strength_sd"])
+        flip_strength = float(self.individuals.get("flip_strength", DEFAULT_FLIP_STRENGTH)) * max(
+            (p.strength for p in self.preferences.values()), default=1.0)
         prefs: dict[str, Preference] = {}
         devs: list[str] = []
         for i, attr in enumerate(attrs):
@@ -171,7 +177,10 @@ class Persona:
                 far = max(others, key=lambda lv: abs(PREFERENCE_LEVELS[attr].index(lv)
                                                      - PREFERENCE_LEVELS[attr].index(pref.level)))
                 level = far if rng.random() < 0.7 else str(rng.choice(others))
-                strength = max(strength, pref.strength, 0.6)
+                levels = PREFERENCE_LEVELS[attr]
+                shift = abs(levels.index(level) - levels.index(pref.level)) / (len(levels) - 1)
+                # half a scale away counts double: the loss at the persona's level is the same
+                strength = max(strength, flip_strength / shift)
                 devs.append(f"{attr}: {pref.level} -> {level}")
             prefs[attr] = Preference(level, round(strength, 4))
         talk_sd = float(self.individuals["talkativeness_sd"])

@@ -10,11 +10,13 @@ import numpy as np
 import pytest
 from model_data import small_dataset
 
-from framework.adaptation import AdaptationConfig, Adapter, VotingEnsemble
+from framework.adaptation import AdaptationConfig, Adapter, OptimisticModel, VotingEnsemble, changes_state
 from framework.clock import VirtualClock, WallClock
 from framework.decision import DecisionContext, Feedback, decide_now
 from framework.errors import ConfigError
+from framework.features import RoundObservation, candidate_matrix, state_vector
 from framework.mpc import MPCDecision
+from framework.robot import ADAPTIVE_ACTIONS, ExpressiveState
 from framework.training import train_model
 from framework.user_models import LightGBMModel, UserModel
 from simulator.simulation import simulate_talk
@@ -44,17 +46,94 @@ def _run(mpc: MPCDecision, individual: int, talks: int) -> np.ndarray:
     return np.array(means)
 
 
+#: The first ten individuals of the talkative persona (each flips 1-2 preferences; see
+#: Persona.sample_individual), not picked by their results
+INDIVIDUALS = tuple(range(10))
+TALKS = 16
+EDGE = 5  # talks compared at the start and at the end
+
+
+def _standard_error(x: np.ndarray) -> float:
+    return float(np.std(x, ddof=1) / np.sqrt(len(x)))
+
+
 def test_adaptation_raises_the_reward_for_individuals(base: Any) -> None:
+    """The paper's Fig. 7 in small: the same people, the same talk seeds, with and without
+    adaptation (exploring, the default). The reward rises over the talks and ends clearly above
+    the non-adapting MPC's; margins are twice the standard error across individuals and at
+    least 0.05 per decision (the size of the whole old effect)."""
     model, ds = base
     adapted, fixed = [], []
-    for individual in (0, 1, 2, 3, 4, 7):  # each deviates from the persona in 1-2 preferences
+    for individual in INDIVIDUALS:
         adapted.append(_run(MPCDecision(model=model, adapt=True, base_dataset=ds,
-                                        adapt_options={"base_samples": 500}), individual, 16))
-        fixed.append(_run(MPCDecision(model=model), individual, 16))
-    a, f = np.mean(adapted, axis=0), np.mean(fixed, axis=0)
-    # the same people, the same talk seeds: after adaptation the MPC earns more than without it
-    assert a[-8:].mean() > f[-8:].mean(), (a, f)  # measured: +0.010 per round (~20%)
-    assert a[:1].mean() == pytest.approx(f[:1].mean())  # identical before the first adaptation
+                                        adapt_options={"base_samples": 500}), individual, TALKS))
+        fixed.append(_run(MPCDecision(model=model), individual, TALKS))
+    a, f = np.array(adapted), np.array(fixed)
+    assert a[:, 0] == pytest.approx(f[:, 0])  # identical before the first adaptation
+    first, last, last_fixed = a[:, :EDGE].mean(axis=1), a[:, -EDGE:].mean(axis=1), f[:, -EDGE:].mean(axis=1)
+    rise, lead = last - first, last - last_fixed  # per individual (paired)
+    assert rise.mean() > max(0.05, 2 * _standard_error(rise)), (a.mean(axis=0), rise)
+    assert lead.mean() > max(0.05, 2 * _standard_error(lead)), (a.mean(axis=0), f.mean(axis=0), lead)
+    assert (lead > 0).sum() >= len(INDIVIDUALS) - 1, lead  # not one lucky person
+
+
+def test_exploration_tries_what_the_persona_model_advises_against(base: Any) -> None:
+    """Why adaptation explores: the persona's model rates calm gestures badly, so a greedy robot
+    rarely tries them and cannot learn that individual 33 (vivid -> calm) likes them. With the
+    default exploration the robot tries more of the actions it has not seen this person react
+    to, calm gestures among them, within the first three talks."""
+    model, ds = base
+    assert create_user("talkative", 33).profile.deviations == ("gesture: vivid -> calm",)
+
+    def tried(exploration: float) -> set[str]:
+        mpc = MPCDecision(model=model, adapt=True, base_dataset=ds,
+                          adapt_options={"base_samples": 300, "exploration": exploration})
+        user = create_user("talkative", 33, seed=33)
+        actions: set[str] = set()
+        for t in range(3):
+            samples = simulate_talk(user, lambda c: decide_now(mpc, c), talk=t)
+            actions |= {s.action for s in samples if s.robot_before.apply(s.action) != s.robot_before}
+            for s in samples:
+                mpc.apply_user_feedback(_feedback(s))
+            mpc.adapt_now(t)
+        return actions
+
+    greedy, exploring = tried(0.0), tried(0.5)
+    assert "gesture_calm" in exploring and len(exploring) >= len(greedy) + 2, (greedy, exploring)
+
+
+def test_optimism_fades_with_tries_and_skips_actions_that_change_nothing(base: Any) -> None:
+    model, ds = base
+    adapter = Adapter(model, ds, AdaptationConfig(base_samples=50, exploration=0.5), seed=0)
+    state = state_vector(RoundObservation(), ExpressiveState(volume="high"))
+    X = candidate_matrix(state, ADAPTIVE_ACTIONS)
+    adapter.add(X[:1], ["neutral"])
+    opt = adapter.adapt(0)
+    assert isinstance(opt, OptimisticModel) and opt.model is adapter.current
+    b0 = opt.bonus(X)
+    i = ADAPTIVE_ACTIONS.index
+    assert b0[i("louder")] == 0 and b0[i("nothing")] == 0  # at high volume louder changes nothing
+    assert b0[i("quieter")] == pytest.approx(0.5)
+    assert np.allclose(opt.predict_proba(X).sum(axis=1), 1.0)
+    assert (opt.predict_proba(X)[:, 2] >= adapter.current.predict_proba(X)[:, 2] - 1e-12).all()
+    adapter.add(X[[i("quieter")] * 3], ["bad"] * 3)  # counted live, during the talk
+    assert opt.bonus(X)[i("quieter")] == pytest.approx(0.5 / 2)
+    plain = Adapter(model, ds, AdaptationConfig(base_samples=50, exploration=0.0), seed=0)
+    plain.add(X[:1], ["neutral"])
+    assert not isinstance(plain.adapt(0), OptimisticModel)
+
+
+def test_changes_state_agrees_with_the_robot() -> None:
+    import itertools
+
+    from framework.robot import GESTURE_STYLES, LEVELS
+
+    for v, r, p, g, m, z in itertools.product(LEVELS, LEVELS, LEVELS, GESTURE_STYLES, (0, 1), (0, 1)):
+        robot = ExpressiveState(volume=v, speech_rate=r, pitch=p, gesture_style=g, movements=bool(m),
+                                gaze=bool(z))
+        _, changes = changes_state(candidate_matrix(state_vector(RoundObservation(), robot),
+                                                    ADAPTIVE_ACTIONS))
+        assert changes.tolist() == [robot.apply(a) != robot for a in ADAPTIVE_ACTIONS]
 
 
 @pytest.mark.parametrize("strategy", ["retrain", "ensemble", "continue", "refit"])
@@ -63,8 +142,10 @@ def test_strategies_build_a_working_model(strategy: str, base: Any) -> None:
     mpc = MPCDecision(model=model, adapt=True, base_dataset=ds, adapt_strategy=strategy,
                       adapt_options={"base_samples": 300, "continue_rounds": 5})
     _run(mpc, 3, 2)
-    adapted = mpc.user_model
-    assert adapted is not model
+    optimistic = mpc.user_model
+    assert isinstance(optimistic, OptimisticModel)  # exploring by default; the learned model inside
+    adapted = optimistic.model
+    assert adapted is not None and adapted is not model
     X = ds.model_inputs()[:50]
     assert adapted.predict_proba(X).shape == (50, 3)
     if strategy == "ensemble":
