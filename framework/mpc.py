@@ -393,15 +393,16 @@ class MPCDecision(DecisionModule):
         the model itself (see ``compiled`` in the module docs)."""
         if self.compiled == "never":
             return model
-        from framework.adaptation import OptimisticModel
+        import framework.adaptation as adaptation
 
-        if isinstance(model, OptimisticModel) and getattr(model.model, "booster_", None) is not None:
-            assert model.model is not None
+        optimistic = getattr(adaptation, "OptimisticModel", None)
+        if (optimistic is not None and isinstance(model, optimistic)
+                and getattr(model.model, "booster_", None) is not None):
             inner = self._scorer(model.model, path)  # an adapted LightGBM, made optimistic
             if inner is model.model:
                 return model
             wrapper = copy.copy(model)  # shares the adapter's live try counts
-            wrapper.model = inner  # type: ignore[assignment]
+            wrapper.model = inner
             return wrapper
         if getattr(model, "booster_", None) is None:
             return model
