@@ -167,7 +167,7 @@ class AdaptationConfig:
     strategy: str = "retrain"
     new_weight: float = 1.0
     base_weight: float = 0.05
-    base_samples: int = 2000
+    base_samples: int = 500
     continue_rounds: int = 50
     refit_decay: float = 0.9
     exploration: float = 0.5

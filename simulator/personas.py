@@ -152,10 +152,19 @@ class Persona:
     def sample_individual(self, seed: int) -> Persona:
         """One person of this persona whose preferences deviate from it (seeded).
 
-        ``individuals.flips`` preferences (at least the minimum) move to another level, every
-        strength is scaled by a log-normal factor (``strength_sd``), and talkativeness moves by
-        ``talkativeness_sd``. :attr:`deviations` lists what changed, e.g.
-        ``("gesture: vivid -> calm",)``.
+        ``individuals.flips`` preferences (at least the minimum) move to another level (the
+        opposite end of the scale with probability 0.7), every strength is scaled by a
+        log-normal factor (``strength_sd``), and talkativeness moves by ``talkativeness_sd``.
+        :attr:`deviations` lists what changed, e.g. ``("gesture: vivid -> calm",)``.
+
+        A flipped preference matters to the person: its strength is at least
+        ``individuals.flip_strength`` (default :data:`DEFAULT_FLIP_STRENGTH` = 2) times the
+        persona's strongest preference, doubled for a shift of half the scale (``normal ->
+        low``), so that keeping the persona's level costs the individual the same either way.
+        The robot state the persona likes best is then clearly uncomfortable for the person
+        (comfort at least 0.4 below their own best state, on the -1..1 scale, for every
+        individual of the shipped personas), and the persona-optimal action (e.g. vivid
+        gestures) is a bad one for them - what personalisation has to discover.
         """
         rng = np.random.default_rng([int(seed) & 0xFFFFFFFF, zlib.crc32(self.name.encode())])
         lo, hi = (int(x) for x in self.individuals["flips"])

@@ -104,6 +104,10 @@ def run(args: argparse.Namespace) -> int:
     time_kind = "virtual" if not cfg.realtime and cfg.broker is None else "clock"
     line = (f"{len(result.talks)} talk(s), {rounds} rounds, {decisions} decisions{mean}{where} "
             f"({result.clock_s:.1f} s {time_kind} time, {result.wall_s:.2f} s wall)")
+    per_talk = [[d.feedback.reward for d in t.decisions if d.feedback is not None] for t in result.talks]
+    if len(per_talk) > 1 and rewards:  # the learning curve of an adapting module
+        curve = " ".join(f"{sum(r) / len(r):+.2f}" if r else "n/a" for r in per_talk)
+        console.print(f"mean reward per decision, talk by talk: {curve}", soft_wrap=True)
     if result.interrupted:
         print(f"interrupted: {line}; log flushed" if result.log else f"interrupted: {line}", file=sys.stderr)
         return EXIT_INTERRUPTED
