@@ -122,3 +122,21 @@ def test_job_interview_logs_are_byte_identical_compiled_or_not(
     assert "cached" in used[-1]
     assert logs["always"].read_bytes() == logs["never"].read_bytes()
     assert logs["auto"].read_bytes() == logs["never"].read_bytes()
+
+
+def test_compile_model_command(small: Any, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                               capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.setenv("HRI_DATA_DIR", str(tmp_path / "data"))
+    model, _, meta = small
+    path = save_model(model, tmp_path / "small.hrimodel", meta)
+    assert not compiled_mod.compile_in_background(path)  # 60 trees: not worth a background compile
+    assert main(["compile-model", str(path)]) == 0
+    assert "compiled in" in capsys.readouterr().err
+    assert CompiledLightGBM.is_cached(model)  # in data_dir()/compiled
+    assert main(["compile-model", str(path)]) == 0
+    assert "already compiled" in capsys.readouterr().err
+    ds = small_dataset(120, seed=2)
+    dt = train_model(ds, "dt", {}, seed=0, test_size=None, transition=False)
+    dt_path = save_model(dt.model, tmp_path / "dt.hrimodel", dt.metadata)
+    assert main(["compile-model", str(dt_path)]) == 2
+    assert "only LightGBM models compile" in capsys.readouterr().err
