@@ -14,12 +14,16 @@ LightGBM twice, side by side: ``..._lgbm_booster`` (LightGBM's own predict) and
 recorded in the cache entry, ``lgbm_compile_from_cache``); ``decision_ms_median`` /
 ``decision_ms_p99`` / ``decision_ms_median_lgbm`` are the path ``hri run`` uses by default
 (compiled when lleaves is available, ``lgbm_default_compiled``); ``decision_speedup_lgbm_vs_rf``;
-``decision_ms_median_per_action[_booster|_compiled]`` and
-``decision_speedup_batched_vs_per_action[_booster|_compiled]`` (one call for 14 candidates vs
-the paper's loop of one call per action through the same predictor; unsuffixed = default path);
-``decision_ms_median_per_action_sklearn`` / ``decision_speedup_batched_vs_sklearn_per_action``
-(the same loop through LightGBM's scikit-learn ``LGBMClassifier.predict_proba``, trained with
-the same parameters, every 4th state); ``decision_ms_median_h3`` (beam search, default path;
+``decision_speedup_batched_vs_per_action`` (the issue's figure: the default batched decision
+vs the paper's loop of one prediction per action, made as the paper's Python framework makes
+it, through LightGBM's scikit-learn ``LGBMClassifier.predict_proba``, trained with the same
+parameters, every 4th state; ``decision_ms_median_per_action_sklearn``; the same figure is also
+reported as ``decision_speedup_batched_vs_sklearn_per_action``);
+``decision_ms_median_per_action_same_predictor[_booster|_compiled]`` and
+``decision_speedup_batched_vs_per_action_same_predictor[_booster|_compiled]`` (one call for 14
+candidates vs one call per action through the *same* predictor: what batching alone buys once
+per-call overhead is small; with the compiled trees about 3-4x, with the booster about 1.2x);
+``decision_ms_median_h3`` (beam search, default path;
 ``..._h3_booster`` on every 3rd state);
 ``decision_ms_h3_exhaustive`` (full enumeration of 2,744 sequences, a few states);
 ``h3_beam_agreement`` (share of states where the beam chose the exhaustive search's first
@@ -188,16 +192,19 @@ def run(quick: bool = False) -> dict[str, float]:
     out["decision_ms_p99_lgbm"] = out["decision_ms_p99"] = out[f"decision_ms_p99_{default}"]
     out["decision_speedup_lgbm_vs_rf"] = out["decision_ms_median_rf"] / out["decision_ms_median_lgbm"]
     for name, ts in per_action.items():
-        suffix = name.removeprefix("lgbm")
+        suffix = "_same_predictor" + name.removeprefix("lgbm")
         out[f"decision_ms_median_per_action{suffix}"] = _ms(ts)[0]
         out[f"decision_speedup_batched_vs_per_action{suffix}"] = (
             out[f"decision_ms_median_per_action{suffix}"] / out[f"decision_ms_median_{name}"])
-    out["decision_ms_median_per_action"] = out[f"decision_ms_median_per_action{default.removeprefix('lgbm')}"]
-    out["decision_speedup_batched_vs_per_action"] = (out["decision_ms_median_per_action"]
-                                                     / out["decision_ms_median_lgbm"])
+    default_suffix = "_same_predictor" + default.removeprefix("lgbm")
+    out["decision_ms_median_per_action_same_predictor"] = out[
+        f"decision_ms_median_per_action{default_suffix}"]
+    out["decision_speedup_batched_vs_per_action_same_predictor"] = (
+        out["decision_ms_median_per_action_same_predictor"] / out["decision_ms_median_lgbm"])
     out["decision_ms_median_per_action_sklearn"] = _ms(per_action_sk)[0]
     out["decision_speedup_batched_vs_sklearn_per_action"] = (out["decision_ms_median_per_action_sklearn"]
                                                              / out["decision_ms_median_lgbm"])
+    out["decision_speedup_batched_vs_per_action"] = out["decision_speedup_batched_vs_sklearn_per_action"]
     # horizon 3: beam search with the transition model
     transition = TransitionModel().fit(train_ds)
     h3 = MPCDecision(model=models["lgbm"], horizon=3, transition=transition,
