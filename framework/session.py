@@ -77,6 +77,8 @@ class SessionConfig:
     individual: int | None = None
     log: Path | None = None
     transcript: bool = True
+    #: Candidates (and emotion/gaze shares) shown per decision/round in the transcript; 0 = all.
+    transcript_top: int = 3
     broker: str | None = None
     actions_modules: list[str] = field(default_factory=list)
     variables: dict[str, Any] = field(default_factory=dict)
@@ -307,7 +309,7 @@ class Session:
         if cfg.transcript:
             from framework.transcript import Transcript
 
-            self.transcript = Transcript(cfg.console)
+            self.transcript = Transcript(cfg.console, top=cfg.transcript_top)
             self.transcript.attach(bus)
         robot: SimulatedPepper | None = None
         decision: DecisionModule | None = None

@@ -66,7 +66,9 @@ def _fmt_state_value(v: Any) -> str:
 
 
 def _shares(d: dict[str, float], top: int) -> str:
-    items = sorted(((k, v) for k, v in d.items() if v > 0), key=lambda kv: (-kv[1], kv[0]))[:top]
+    items = sorted(((k, v) for k, v in d.items() if v > 0), key=lambda kv: (-kv[1], kv[0]))
+    if top > 0:
+        items = items[:top]
     return ", ".join(f"{k} {v:.0%}" for k, v in items) or "-"
 
 
@@ -185,13 +187,16 @@ class Transcript:
         body.append("-> ")
         body.append(ev.action, style="bold magenta")
         if ev.scores:
-            ranked = sorted(ev.scores.items(), key=lambda kv: (-kv[1], kv[0]))[: self.top]
+            ranked = sorted(ev.scores.items(), key=lambda kv: (-kv[1], kv[0]))
+            if self.top > 0:
+                ranked = ranked[: self.top]
             parts = []
             for name, score in ranked:
                 p = ev.predicted.get(name, {})
                 extra = f" (good {p['good']:.0%})" if "good" in p else ""
                 parts.append(f"{name} {score:+.2f}{extra}")
-            body.append("   top: " + " · ".join(parts), style="dim")
+            label = "   top: " if self.top > 0 and len(ev.scores) > self.top else "   all: "
+            body.append(label + " · ".join(parts), style="dim")
         elif ev.reason:
             body.append(f"   ({ev.reason})", style="dim")
         self._line(m.time, "decide", body)

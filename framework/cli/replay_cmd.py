@@ -19,7 +19,7 @@ def register(subparsers: Any) -> None:
                                           "'hri run --log FILE'.")
     p.add_argument("log", type=Path, metavar="LOG", help="event log (JSON Lines)")
     p.add_argument("--top", type=int, default=3, metavar="K",
-                   help="candidates shown per decision (default 3)")
+                   help="candidates shown per decision, and shares per round (default 3; 0 = all)")
     p.set_defaults(func=run)
 
 
@@ -28,7 +28,7 @@ def run(args: argparse.Namespace) -> int:
     from framework.transcript import Transcript
 
     messages = read_log(args.log)
-    transcript = Transcript(Console(highlight=False), top=max(1, args.top))
+    transcript = Transcript(Console(highlight=False), top=max(0, args.top))
     transcript.render(messages)
     transcript.print_summary()
     return 0

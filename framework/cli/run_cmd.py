@@ -56,6 +56,9 @@ def register(subparsers: Any) -> None:
                    help="pass an option to the decision module (repeatable; V is parsed as JSON "
                         "when it can be), e.g. --decision-option deadline_s=1.5 "
                         "--decision-option fallback=random")
+    p.add_argument("--top", type=int, default=3, metavar="N",
+                   help="candidates (with their predicted reaction) shown per decision, and emotion/gaze "
+                        "shares per round, in the transcript; 0 shows all 14 candidates (default 3)")
     p.add_argument("-q", "--quiet", action="store_true", help="no transcript, one summary line")
     p.set_defaults(func=run)
 
@@ -91,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
                         individual=args.individual, log=args.log, transcript=not args.quiet,
                         broker=args.broker, actions_modules=list(args.actions),
                         variables=parse_key_values(args.var, "--var"), gaze_strategy=args.gaze_strategy,
-                        console=console)
+                        console=console, transcript_top=args.top)
     session = Session(cfg)
     result = session.run()
     if session.transcript is not None:
