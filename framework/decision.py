@@ -126,10 +126,7 @@ D = TypeVar("D", bound=type[DecisionModule])
 
 def register_decision_module(cls: D) -> D:
     """Class decorator: make a decision module available by its ``name``."""
-    if not cls.name:
-        raise ConfigError(f"{cls.__qualname__} needs a non-empty 'name'")
-    DECISION_MODULES.register(cls.name, cls)
-    return cls
+    return DECISION_MODULES.register_class(cls)
 
 
 @register_decision_module

@@ -15,11 +15,12 @@ import importlib.util
 import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Generic, TypeVar
+from typing import Generic, TypeVar, cast
 
 from framework.errors import ConfigError
 
 T = TypeVar("T")
+C = TypeVar("C")
 
 ACTIONS_GROUP = "adaptive_hri.actions"
 DECISION_MODULES_GROUP = "adaptive_hri.decision_modules"
@@ -42,6 +43,15 @@ class Registry(Generic[T]):
             raise ConfigError(f"{self.kind} {name!r} is already registered")
         self._items[name] = item
         return item
+
+    def register_class(self, cls: C) -> C:
+        """Register a plugin class under its ``name`` attribute (the body of every
+        ``@register_...`` decorator); a class without a name is a :class:`ConfigError`."""
+        name = getattr(cls, "name", "")
+        if not name:
+            raise ConfigError(f"{getattr(cls, '__qualname__', cls)!r} needs a non-empty 'name'")
+        self.register(name, cast(T, cls))
+        return cls
 
     def decorator(self, name_of: Callable[[T], str]) -> Callable[[T], T]:
         def deco(item: T) -> T:

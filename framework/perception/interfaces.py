@@ -94,17 +94,11 @@ QD = TypeVar("QD", bound=type[QuestionDetector])
 
 
 def register_emotion_recognizer(cls: ER) -> ER:
-    if not cls.name:
-        raise ConfigError(f"{cls.__qualname__} needs a non-empty 'name'")
-    EMOTION_RECOGNIZERS.register(cls.name, cls)
-    return cls
+    return EMOTION_RECOGNIZERS.register_class(cls)
 
 
 def register_question_detector(cls: QD) -> QD:
-    if not cls.name:
-        raise ConfigError(f"{cls.__qualname__} needs a non-empty 'name'")
-    QUESTION_DETECTORS.register(cls.name, cls)
-    return cls
+    return QUESTION_DETECTORS.register_class(cls)
 
 
 @register_emotion_recognizer

@@ -152,10 +152,7 @@ USER_MODELS: Registry[type[UserModel]] = Registry("user model", USER_MODELS_GROU
 
 def register_user_model(cls: M) -> M:
     """Class decorator: make a user model available by its ``name``."""
-    if not cls.name:
-        raise ConfigError(f"{cls.__qualname__} needs a non-empty 'name'")
-    USER_MODELS.register(cls.name, cls)
-    return cls
+    return USER_MODELS.register_class(cls)
 
 
 def make_user_model(name: str, **params: Any) -> UserModel:
