@@ -29,8 +29,9 @@ NAME = "timing"
 LEARNED = ("dt", "rf", "adaboost", "lgbm", "knn")
 #: "LGBM close to the fastest": median within this factor of the fastest learned model (partly: 5x).
 CLOSE_FACTOR = 2.0
-#: "RF about 4x slower than LGBM": mean ratio at least 3 (4 minus 25%) holds, at least 1.5 partly.
-RF_RATIO_FULL, RF_RATIO_PARTIAL = 3.0, 1.5
+#: "RF about 4x slower than LGBM": a mean ratio within a factor RF_RATIO_BAND of 4 holds; RF slower
+#: by at least RF_RATIO_PARTIAL but outside that band (e.g. 19x) partly holds.
+RF_RATIO_PAPER, RF_RATIO_BAND, RF_RATIO_PARTIAL = 4.0, 1.5, 1.5
 #: "LGBM model over 10x smaller than RF": size ratio >= 10 holds, >= 3 partly.
 SIZE_FULL, SIZE_PARTIAL = 10.0, 3.0
 
@@ -186,17 +187,21 @@ def claims(section: dict[str, Any]) -> list[Claim]:
         )
     if {"lgbm", "rf"} <= set(s):
         ratio = s["rf"]["mean"] / max(s["lgbm"]["mean"], 1e-12)
+        lo, hi = RF_RATIO_PAPER / RF_RATIO_BAND, RF_RATIO_PAPER * RF_RATIO_BAND
+        about = lo <= ratio <= hi
         out.append(
             Claim(
                 id="timing.rf_4x_slower",
                 experiment=NAME,
                 paper=paper_claim("timing.rf_4x_slower"),
                 ours=f"mean RF {s['rf']['mean']:.3f} ms / LGBM {s['lgbm']['mean']:.3f} ms = {ratio:.1f}x",
-                verdict=grade(ratio >= RF_RATIO_FULL, ratio >= RF_RATIO_PARTIAL),
-                criterion=f"ratio of mean decision times RF / LGBM: holds if >= {RF_RATIO_FULL:g} (4x "
-                "within 25%, or "
-                f"more), partly if >= {RF_RATIO_PARTIAL:g}, otherwise does not hold",
-                reason=f"ratio {ratio:.2f}",
+                verdict=grade(about, ratio >= RF_RATIO_PARTIAL),
+                criterion=f"ratio of mean decision times RF / LGBM: holds if within a factor "
+                f"{RF_RATIO_BAND:g} of {RF_RATIO_PAPER:g} ({lo:.2f} .. {hi:.2f}), partly if RF is slower "
+                f"by at least {RF_RATIO_PARTIAL:g}x but outside that band, otherwise does not hold",
+                reason=f"ratio {ratio:.2f}"
+                + ("" if about or ratio < RF_RATIO_PARTIAL else
+                   f": RF is slower, but {'more' if ratio > hi else 'less'} than about 4x"),
             )
         )
         size = s["rf"]["size_mb"] / max(s["lgbm"]["size_mb"], 1e-12)

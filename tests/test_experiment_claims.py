@@ -1,0 +1,106 @@
+"""The verdict criteria of the timing and adaptation claims, on hand-made sections.
+
+Each case builds the smallest section a ``claims`` function reads, with figures chosen on both
+sides of a criterion's threshold, so a criterion that drifts (or stops being two-sided) fails.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pytest
+
+from framework.experiments import adapt, timing
+from framework.experiments.claims import FAILS, HOLDS, PARTLY
+
+
+def _timing_summary(medians: dict[str, float], **overrides: dict[str, float]) -> dict[str, Any]:
+    summary: dict[str, Any] = {}
+    for m, med in medians.items():
+        summary[m] = {"median": med, "mean": med, "p99": 2 * med, "std": 0.1 * med,
+                      "outlier_share": 0.02, "size_mb": 1.0}
+        summary[m].update(overrides.get(m, {}))
+    return {"summary": summary}
+
+
+def _verdict(claims: list[Any], claim_id: str) -> str:
+    (c,) = [c for c in claims if c.id == claim_id]
+    return str(c.verdict)
+
+
+BASE = {"random": 0.1, "one_rule": 0.12, "dt": 0.5, "knn": 2.0, "lgbm": 1.0, "rf": 4.0, "adaboost": 100.0}
+
+
+@pytest.mark.parametrize(
+    ("rf_ms", "expected"),
+    [(4.0, HOLDS), (3.0, HOLDS), (6.0, HOLDS), (19.0, PARTLY), (2.0, PARTLY), (1.2, FAILS), (0.5, FAILS)],
+)
+def test_rf_about_4x_slower_is_two_sided(rf_ms: float, expected: str) -> None:
+    section = _timing_summary({**BASE, "rf": rf_ms})
+    assert _verdict(timing.claims(section), "timing.rf_4x_slower") == expected
+
+
+def test_rf_much_slower_says_so_in_the_reason() -> None:
+    (c,) = [c for c in timing.claims(_timing_summary({**BASE, "rf": 19.0})) if c.id == "timing.rf_4x_slower"]
+    assert "more than about 4x" in c.reason
+
+
+@pytest.mark.parametrize(("order", "expected"), [("random", HOLDS), ("one_rule", PARTLY), ("dt", FAILS)])
+def test_random_fastest(order: str, expected: str) -> None:
+    medians = dict(BASE)
+    if order == "one_rule":
+        medians["one_rule"] = 0.05
+    elif order == "dt":
+        medians["one_rule"], medians["dt"] = 0.05, 0.01
+    assert _verdict(timing.claims(_timing_summary(medians)), "timing.random_fastest") == expected
+
+
+@pytest.mark.parametrize(("lgbm_ms", "expected"), [(0.9, HOLDS), (2.0, PARTLY), (10.0, FAILS)])
+def test_lgbm_close_to_fastest_learned(lgbm_ms: float, expected: str) -> None:
+    # the fastest learned model is DT at 0.5 ms; the baselines do not count
+    medians = {**BASE, "lgbm": lgbm_ms, "rf": 4 * lgbm_ms}
+    assert _verdict(timing.claims(_timing_summary(medians)), "timing.lgbm_close_to_fastest") == expected
+
+
+@pytest.mark.parametrize(("rf_mb", "expected"), [(12.0, HOLDS), (5.0, PARTLY), (2.0, FAILS)])
+def test_lgbm_file_10x_smaller(rf_mb: float, expected: str) -> None:
+    section = _timing_summary(BASE, rf={"size_mb": rf_mb})
+    assert _verdict(timing.claims(section), "timing.lgbm_10x_smaller") == expected
+
+
+def _curve(
+    first: float, last: float, low: float, plateau: int | None, last_per_rep: list[float]
+) -> dict[str, Any]:
+    return {"first": first, "last": last, "plateau": {"talks": plateau},
+            "gain": {"estimate": last - first, "low": low, "high": last - first + 0.1},
+            "last_per_rep": last_per_rep}
+
+
+@pytest.mark.parametrize(
+    ("low", "plateau", "rf_last", "expected"),
+    [
+        (0.05, 12, 0.3, HOLDS),  # significant rise, plateau by 15 + 5, above no adaptation
+        (0.05, 30, 0.3, PARTLY),  # plateau too late
+        (0.05, 12, 0.05, PARTLY),  # ends below the non-adapting model
+        (-0.01, 12, 0.3, FAILS),  # rise not significant
+    ],
+)
+def test_rf_adaptation_criterion(low: float, plateau: int, rf_last: float, expected: str) -> None:
+    section = {"curves": {
+        "rf-retrain": _curve(0.0, rf_last, low, plateau, [rf_last] * 5),
+        "rf-none": _curve(0.1, 0.1, -0.1, None, [0.1] * 5),
+    }}
+    assert _verdict(adapt.claims(section), "adapt.rf_improves") == expected
+
+
+@pytest.mark.parametrize(
+    ("ensemble_last", "expected"),
+    [([0.0, 0.01, -0.01, 0.0, 0.0], HOLDS), ([0.3, -0.05, 0.2, 0.0, 0.3], PARTLY), ([0.5] * 5, FAILS)],
+)
+def test_ensemble_worse_than_base(ensemble_last: list[float], expected: str) -> None:
+    base = [0.2, 0.22, 0.18, 0.2, 0.21]
+    section = {"curves": {
+        "lgbm-ensemble": _curve(0.0, sum(ensemble_last) / 5, 0.0, None, ensemble_last),
+        "lgbm-none": _curve(0.2, sum(base) / 5, 0.0, None, base),
+    }}
+    assert _verdict(adapt.claims(section), "adapt.ensemble_worse") == expected
