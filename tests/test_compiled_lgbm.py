@@ -92,6 +92,23 @@ def test_cache_is_reused_keyed_and_corrupt_entries_recompile(small: Any, tmp_pat
     assert not list(tmp_path.glob("*.tmp")) and not list(tmp_path.glob(".model.*"))
 
 
+def test_a_cached_model_is_loaded_once_per_process_until_its_files_change(
+    small: Any, tmp_path: Path
+) -> None:
+    model, X, _ = small
+    assert CompiledLightGBM.for_model(model, cache_dir=tmp_path) is not None  # compiles
+    loaded = CompiledLightGBM.for_model(model, cache_dir=tmp_path)
+    assert loaded is not None and loaded.from_cache
+    assert CompiledLightGBM.for_model(model, cache_dir=tmp_path) is loaded  # no second load
+    assert CompiledLightGBM.for_model(model, cache_dir=tmp_path / "other") is not loaded
+    obj = tmp_path / f"{loaded.key}.o"
+    obj.write_bytes(b"\0" * obj.stat().st_size)  # same size, new content: checked again
+    assert CompiledLightGBM.for_model(model, cache_dir=tmp_path, compile=False) is None
+    again = CompiledLightGBM.for_model(model, cache_dir=tmp_path)
+    assert again is not None and again is not loaded
+    assert np.array_equal(again.predict_proba(X), model.predict_proba(X))
+
+
 def test_without_lleaves_lightgbm_predicts(small: Any, monkeypatch: pytest.MonkeyPatch) -> None:
     from framework.mpc import MPCDecision
 

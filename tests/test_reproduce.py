@@ -137,3 +137,13 @@ def test_bad_arguments_are_one_line_errors(tmp_path: Path) -> None:
     assert "nosuchmodel" in proc.stderr and "Traceback" not in proc.stderr
     proc, _ = _hri("reproduce", "--quick", "--out", str(tmp_path), "--scheduler", "tcp://127.0.0.1:1")
     assert proc.returncode == 2 and "--backend dask" in proc.stderr
+
+
+def test_timing_adds_the_compiled_lightgbm_row_beyond_the_claims(quick_run: dict[str, Any]) -> None:
+    pytest.importorskip("lleaves")
+    section = json.loads((quick_run["out"] / "timing" / "section.json").read_text(encoding="utf-8"))
+    assert timing.COMPILED in section["beyond_paper"]
+    assert timing.COMPILED not in section["summary"]  # the claims read the paper's rows only
+    rows = {r["model"] for r in csv.DictReader((quick_run["out"] / "timing" / "decision_times.csv").open())}
+    assert timing.COMPILED in rows and "lgbm" in rows
+    assert any("compiled with lleaves" in f for f in section["findings"])

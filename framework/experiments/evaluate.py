@@ -64,12 +64,15 @@ def run_talks(
     rounds: int,
     horizon: int = 1,
     dataset: str | None = None,
+    compiled: str = "never",
 ) -> dict[str, Any]:
     """Experiments ``start..stop-1`` with the MPC module over the model in ``model_path``.
 
     Returns per experiment the sum of Eq. 1, the decision times (ms, wall clock around
     ``decide``), and overall label and action counts. Horizons above 1 need the base
-    ``dataset`` (the MPC module fits its transition model on it, once per unit).
+    ``dataset`` (the MPC module fits its transition model on it, once per unit). ``compiled``
+    is the MPC module's option (``"never"``: LightGBM predicts with its own booster, as in the
+    paper, whatever compiled models the user's data directory holds; results are the same).
     """
     from framework.decision import decide_now
     from framework.user_models import load_model
@@ -91,7 +94,7 @@ def run_talks(
     actions: Counter[str] = Counter()
     for i in range(start, stop):
         user_seed, strategy = experiment_seed(seed, i)
-        mpc = make_mpc(model, horizon, seed + i, **options)
+        mpc = make_mpc(model, horizon, seed + i, compiled=compiled, **options)
         user = create_user(persona, None, user_seed)
 
         def policy(ctx: Any, _mpc: Any = mpc) -> Any:

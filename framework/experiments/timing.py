@@ -7,7 +7,11 @@ model call, then pick the best: the paper's ``adaptive_decision`` + ``get_best_a
 ``time.perf_counter``. The models are timed **one after another in one process** (the part runs
 with one job whatever ``--jobs`` says), so they do not compete for the two cores; other load on
 the machine still shows up as outliers, which is why the report gives medians and p99.
-Model size = the saved model file.
+Model size = the saved model file. LightGBM is timed with its own booster, as in the paper
+(the experiments pin ``compiled="never"``, so a compiled copy in the user's data directory
+cannot change the figure); when lleaves is installed, an extra row beyond the paper times the
+same model compiled (``compiled="always"``), which is what ``hri run`` uses by default once its
+background compile is done. The claims read only the paper's rows.
 """
 
 from __future__ import annotations
@@ -36,6 +40,12 @@ RF_RATIO_PAPER, RF_RATIO_BAND, RF_RATIO_PARTIAL = 4.0, 1.5, 1.5
 SIZE_FULL, SIZE_PARTIAL = 10.0, 3.0
 
 
+#: The extra row beyond the paper: LightGBM compiled with lleaves (what ``hri run`` scores with
+#: once its background compile is done). Not part of any claim: the paper timed LightGBM's own
+#: predict, which is the ``lgbm`` row.
+COMPILED = "lgbm-compiled"
+
+
 def timing_unit(
     model_path: str,
     talks: int,
@@ -43,9 +53,16 @@ def timing_unit(
     persona: str,
     rounds: int,
     interactions: int,
+    compiled: str = "never",
 ) -> dict[str, Any]:
-    r = run_talks(model_path, 0, talks, seed, persona, rounds, 1)
+    r = run_talks(model_path, 0, talks, seed, persona, rounds, 1, compiled=compiled)
     return {"decision_ms": r["decision_ms"][:interactions]}
+
+
+def _compiled_row(p: Protocol) -> bool:
+    from framework.user_models.compiled import lleaves_available
+
+    return "lgbm" in p.models and lleaves_available()
 
 
 def run(runner: Runner, p: Protocol) -> dict[str, Any]:
@@ -67,6 +84,9 @@ def run(runner: Runner, p: Protocol) -> dict[str, Any]:
         )
         for m in p.models
     ]
+    if _compiled_row(p):
+        units.append(Unit(COMPILED, timing_unit, {**units[p.models.index("lgbm")].kwargs,
+                                                  "compiled": "always"}))
     params = {
         "interactions": p.interactions,
         "rounds": p.rounds,
@@ -86,15 +106,34 @@ def run(runner: Runner, p: Protocol) -> dict[str, Any]:
         }
         for m, t in times.items()
     }
+    # beyond the paper (kept out of `summary`, which the claims read)
+    extra: dict[str, Any] = {}
+    findings: list[str] = []
+    if COMPILED in results:
+        t = np.asarray(results[COMPILED]["decision_ms"])
+        extra[COMPILED] = {**describe(t).to_dict(), "total_s": float(t.sum() / 1000.0)}
+        learned = [m for m in LEARNED if m in summary]
+        fastest = min(learned, key=lambda m: summary[m]["median"])
+        c, b = extra[COMPILED]["median"], summary["lgbm"]["median"]
+        findings.append(
+            f"LightGBM compiled with lleaves (what `hri run` scores with once its background compile "
+            f"is done; the same probabilities bit for bit): median {c:.3f} ms against {b:.3f} ms "
+            f"through LightGBM's own predict ({b / max(c, 1e-12):.1f}x faster), "
+            f"{c / max(summary[fastest]['median'], 1e-12):.1f}x the fastest learned model "
+            f"among the paper's rows ({fastest}). Not judged: the paper timed LightGBM's own "
+            "predict (the LightGBM row)."
+        )
+    rows = [*p.models, *extra]
+    all_times = {**times, **{k: np.asarray(results[k]["decision_ms"]) for k in extra}}
     csv_path = out / "decision_times.csv"
     with csv_path.open("w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh, lineterminator="\n")
         w.writerow(["model", "interaction", "decision_ms"])
-        for m in p.models:
-            for i, t in enumerate(times[m]):
+        for m in rows:
+            for i, t in enumerate(all_times[m]):
                 w.writerow([m, i, f"{t:.6g}"])
     fig = plots.box_plot(
-        {MODEL_TITLES.get(m, m): times[m] for m in p.models},
+        {_title(m): all_times[m] for m in rows},
         out / "fig6_decision_time.png",
         title=f"Time of adaptive_decision over {p.interactions} interactions per model",
         ylabel="decision time (ms, log scale)",
@@ -106,28 +145,41 @@ def run(runner: Runner, p: Protocol) -> dict[str, Any]:
         "total (s) | model file (MB) |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
-    for m in p.models:
-        s = summary[m]
+    for m in rows:
+        s = summary[m] if m in summary else extra[m]
+        size = f"{s['size_mb']:.2f}" if "size_mb" in s else "-"
         lines.append(
-            f"| {MODEL_TITLES.get(m, m)} | {s['median']:.3f} | {s['mean']:.3f} | {s['p99']:.3f} | "
+            f"| {_title(m)} | {s['median']:.3f} | {s['mean']:.3f} | {s['p99']:.3f} | "
             f"{s['maximum']:.3f} | {s['iqr']:.3f} | {s['outlier_share']:.1%} | {s['total_s']:.2f} | "
-            f"{s['size_mb']:.2f} |"
+            f"{size} |"
         )
     section: dict[str, Any] = {
         "name": NAME,
         "title": "Decision time per model (paper Fig. 6)",
         "protocol": (
             f"{p.interactions} timed decisions per model (MPC H=1, 14 candidate actions scored in one "
-            "batched call), models timed one after another in one process"
+            "batched call), models timed one after another in one process; LightGBM predicts with its "
+            "own booster, as in the paper"
+            + ("; an extra row times the same LightGBM model compiled with lleaves" if extra else "")
         ),
         "summary": summary,
+        "beyond_paper": extra,
+        "findings": findings,
         "csv": [str(csv_path.relative_to(runner.out))],
         "figures": [{"title": "Fig. 6: decision time", "path": str(fig.relative_to(runner.out))}],
-        "tables": [{"title": "Decision time and model size", "markdown": "\n".join(lines)}],
+        "tables": [{"title": "Decision time and model size" + (
+            " (LightGBM compiled: the same model compiled with lleaves, beyond the paper)" if extra else ""),
+                    "markdown": "\n".join(lines)}],
     }
     section["claims"] = [c.to_dict() for c in claims(section)]
     write_json_atomic(out / "section.json", section)
     return section
+
+
+def _title(row: str) -> str:
+    if row == COMPILED:
+        return f"{MODEL_TITLES['lgbm']} compiled"
+    return MODEL_TITLES.get(row, row)
 
 
 def claims(section: dict[str, Any]) -> list[Claim]:

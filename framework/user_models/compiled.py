@@ -49,6 +49,7 @@ import os
 import tempfile
 import threading
 import time
+import weakref
 from collections.abc import Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -64,6 +65,24 @@ log = logging.getLogger(__name__)
 _DOUBLE_P = ctypes.POINTER(ctypes.c_double)
 #: The code generator is patched for the duration of one compile: one compile at a time.
 _CODEGEN_LOCK = threading.Lock()
+#: booster -> ((cache folder, options), cache entry stamp, its compiled version) in this
+#: process: once loaded from the cache, a further :meth:`CompiledLightGBM.for_model` on the same
+#: fitted model (e.g. one MPC module per talk) neither re-serialises the model nor reloads its
+#: object code, as long as the entry's files are unchanged (size and mtime); otherwise the
+#: entry is checked again. Weak: it dies with the booster.
+_LOADED: weakref.WeakKeyDictionary[
+    Any, tuple[tuple[str, CompileOptions], tuple[int, ...], CompiledLightGBM]] = weakref.WeakKeyDictionary()
+
+
+def _entry_stamp(compiled: CompiledLightGBM) -> tuple[int, ...] | None:
+    """Size and mtime of a compiled model's cache files; None if they are gone."""
+    if compiled.cache_path is None:
+        return None
+    try:
+        stats = [p.stat() for p in (compiled.cache_path, compiled.cache_path.with_suffix(".json"))]
+    except OSError:
+        return None
+    return tuple(v for st in stats for v in (st.st_size, st.st_mtime_ns))
 
 
 def lleaves_available() -> bool:
@@ -251,8 +270,17 @@ class CompiledLightGBM:
         if not lleaves_available():
             log.warning("lleaves is not importable: LightGBM predicts with its own code")
             return None
-        return cls.from_model_text(str(booster.model_to_string()), booster=booster, compile=compile,
-                                   cache_dir=cache_dir, options=options, wait=wait)
+        memo_key = (str(cache_dir) if cache_dir is not None else str(compiled_cache_dir()),
+                    options or CompileOptions())
+        known = _LOADED.get(booster)
+        if known is not None and known[0] == memo_key and known[1] == _entry_stamp(known[2]):
+            return known[2]
+        compiled = cls.from_model_text(str(booster.model_to_string()), booster=booster, compile=compile,
+                                       cache_dir=cache_dir, options=options, wait=wait)
+        stamp = _entry_stamp(compiled) if compiled is not None and compiled.from_cache else None
+        if compiled is not None and stamp is not None:
+            _LOADED[booster] = (memo_key, stamp, compiled)
+        return compiled
 
     @classmethod
     def is_cached(cls, model: Any, *, cache_dir: str | Path | None = None,
