@@ -183,7 +183,9 @@ class Transcript:
     def _decision(self, m: Message) -> None:
         ev: DecisionMade = m.event  # type: ignore[assignment]
         self._summary().decisions += 1
-        body = Text(f"[{ev.module} {ev.elapsed_ms:.1f} ms] ", style="dim")
+        # on the virtual clock a decision takes no simulated time: no "0.0 ms" then
+        took = f" {ev.elapsed_ms:.1f} ms" if ev.elapsed_ms > 0 else ""
+        body = Text(f"[{ev.module}{took}] ", style="dim")
         body.append("-> ")
         body.append(ev.action, style="bold magenta")
         if ev.scores:
