@@ -149,6 +149,35 @@ def test_plateau_on_known_curves() -> None:
         stats.plateau([])
 
 
+def test_knee_of_a_broken_stick_curve() -> None:
+    # rises linearly from 0.5 to 1.0 until talk 15, then flat: the knee is talk 15 exactly
+    t = np.arange(1, 51)
+    curve = 0.5 + 0.5 * (np.minimum(t, 15) - 1) / 14
+    k = stats.knee(curve)
+    assert k.talks == 15 and k.level == pytest.approx(1.0) and k.slope == pytest.approx(0.5 / 14)
+    assert (k.low, k.high, k.n_boot) == (None, None, 0)  # one curve: no CI
+    # 30 noisy repetitions around it: the knee stays near 15 and the CI covers it
+    rng = np.random.default_rng(3)
+    reps = curve + rng.normal(0.0, 0.15, size=(30, t.size))
+    k = stats.knee(reps, seed=1)
+    assert k.talks is not None and abs(k.talks - 15) <= 2
+    assert k.low is not None and k.high is not None and k.low <= 15 <= k.high
+    assert k.n_boot == 1000
+    assert stats.knee(reps, seed=1) == k  # seeded
+    # the band rule on the same noisy mean: noise wider than its band pushes it far later
+    band = stats.plateau(reps.mean(axis=0)).talks
+    assert band is None or band >= k.talks
+
+
+def test_knee_edge_cases() -> None:
+    assert stats.knee(np.full(20, 0.7)).talks == 1  # flat: nothing to learn
+    assert stats.knee(np.linspace(1.0, 0.0, 20)).talks == 1  # falling: nothing learned
+    assert stats.knee(np.linspace(0.0, 1.0, 20)).talks is None  # still rising at the end
+    assert stats.knee([0.3]).talks == 1
+    with pytest.raises(ValueError):
+        stats.knee([])
+
+
 def test_describe_box_statistics() -> None:
     x = np.array([1, 2, 3, 4, 100.0])
     s = stats.describe(x)

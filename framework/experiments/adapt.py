@@ -13,8 +13,10 @@ through :class:`framework.adaptation.Adapter`:
 * ``none``: the base model throughout (the reference).
 
 For each (model, variant) the figure is the mean reward per decision of each talk, averaged
-over repetitions, with a bootstrap 95% band across repetitions; the plateau is
-:func:`framework.experiments.stats.plateau` of that mean curve. Each repetition meets the same
+over repetitions, with a bootstrap 95% band across repetitions; the plateau is the knee of a
+broken-stick fit of that mean curve with a bootstrap CI over the individuals
+(:func:`framework.experiments.stats.knee`); the band rule
+(:func:`framework.experiments.stats.plateau`) is reported beside it. Each repetition meets the same
 individual and gaze strategies in every variant, so differences are paired.
 
 Cost: the ensemble's prediction time grows with one member per talk, so by default only
@@ -35,9 +37,11 @@ from framework.experiments.common import MODEL_TITLES, Protocol, base_dataset, m
 from framework.experiments.evaluate import make_mpc
 from framework.experiments.runner import Runner, Unit, write_json_atomic
 from framework.experiments.stats import (
+    KNEE_DEFINITION,
     PLATEAU_DEFINITION,
     bootstrap_diff_ci,
     bootstrap_mean_ci,
+    knee,
     plateau,
 )
 
@@ -160,7 +164,8 @@ def run(runner: Runner, p: Protocol) -> dict[str, Any]:
         mat = np.array([results[f"{m}-{v}-{r:03d}"]["reward"] for r in range(p.repetitions)])
         mean = mat.mean(axis=0)
         band = [bootstrap_mean_ci(mat[:, t], seed=p.seed + t) for t in range(p.talks)]
-        pl = plateau(mean, tolerance=TOLERANCE)
+        pl = knee(mat, seed=p.seed)
+        band_rule = plateau(mean, tolerance=TOLERANCE)
         first = mat[:, : min(EDGE, p.talks)].mean(axis=1)
         last = mat[:, -min(EDGE, p.talks) :].mean(axis=1)
         curves[f"{m}-{v}"] = {
@@ -170,6 +175,7 @@ def run(runner: Runner, p: Protocol) -> dict[str, Any]:
             "low": [b.low for b in band],
             "high": [b.high for b in band],
             "plateau": pl.to_dict(),
+            "band_plateau": band_rule.to_dict(),
             "first": float(first.mean()),
             "last": float(last.mean()),
             "gain": bootstrap_diff_ci(last, first, seed=p.seed).to_dict(),
@@ -210,18 +216,18 @@ def run(runner: Runner, p: Protocol) -> dict[str, Any]:
             }
         )
     lines = [
-        "| model | variant | first {e} talks | last {e} talks | gain (95% CI) | talks to plateau |".format(
-            e=min(EDGE, p.talks)
-        ),
-        "|---|---|---|---|---|---|",
+        "| model | variant | first {e} talks | last {e} talks | gain (95% CI) | talks to plateau: knee "
+        "(95% CI) | band rule |".format(e=min(EDGE, p.talks)),
+        "|---|---|---|---|---|---|---|",
     ]
     for c in curves.values():
         g = c["gain"]
-        t = c["plateau"]["talks"]
+        band = c["band_plateau"]["talks"]
         lines.append(
             f"| {MODEL_TITLES.get(c['model'], c['model'])} | {c['variant']} | {c['first']:.3f} | "
             f"{c['last']:.3f} | {g['estimate']:+.3f} ({g['low']:+.3f} .. {g['high']:+.3f}) | "
-            f"{t if t is not None else 'not reached'} |"
+            f"{_knee_text(c) if g['low'] > 0 else 'no significant rise'} | "
+            f"{band if band is not None else 'not reached'} |"
         )
     section: dict[str, Any] = {
         "name": NAME,
@@ -232,9 +238,9 @@ def run(runner: Runner, p: Protocol) -> dict[str, Any]:
             f"bootstrapped base rows (weight 0.05), or add a voting member ({', '.join(ENSEMBLE_MODELS)} "
             "only), or no adaptation"
         ),
-        "plateau_definition": PLATEAU_DEFINITION.format(
-            smoothing=3, tol=TOLERANCE, window=max(1, round(0.2 * p.talks))
-        ),
+        "plateau_definition": KNEE_DEFINITION.format(reps=p.repetitions, conf=0.95, boot=1000)
+        + " Band rule (shown beside it, not judged): "
+        + PLATEAU_DEFINITION.format(smoothing=3, tol=TOLERANCE, window=max(1, round(0.2 * p.talks))),
         "curves": curves,
         "csv": [str(csv_path.relative_to(runner.out))],
         "figures": figures,
@@ -246,6 +252,18 @@ def run(runner: Runner, p: Protocol) -> dict[str, Any]:
     section["claims"] = [c.to_dict() for c in claims(section)]
     write_json_atomic(out / "section.json", section)
     return section
+
+
+def _knee_text(curve: dict[str, Any]) -> str:
+    k = curve["plateau"]
+    t = k["talks"]
+    if t is None:
+        return "not reached"
+    if k.get("low") is None and k.get("high") is None:
+        return str(t)
+    lo = k["low"] if k.get("low") is not None else "?"
+    hi = k["high"] if k.get("high") is not None else "not reached"
+    return f"{t} ({lo} .. {hi})"
 
 
 def claims(section: dict[str, Any]) -> list[Claim]:
@@ -270,15 +288,16 @@ def claims(section: dict[str, Any]) -> list[Claim]:
                 ours=(
                     f"mean reward per decision {c['first']:.3f} (first talks) -> {c['last']:.3f} (last "
                     "talks), gain "
-                    f"{g['estimate']:+.3f} (CI {g['low']:+.3f} .. {g['high']:+.3f}); plateau at talk "
-                    f"{t if t is not None else 'not reached'}"
+                    f"{g['estimate']:+.3f} (CI {g['low']:+.3f} .. {g['high']:+.3f}); plateau (knee) at talk "
+                    f"{_knee_text(c)}"
                     + (f"; no adaptation ends at {ref['last']:.3f}" if ref else "")
                 ),
                 verdict=grade(rises and in_time and beats, rises),
                 criterion=(
                     f"holds if the gain from the first to the last {EDGE} talks has a bootstrap 95% CI "
                     "above 0, the "
-                    f"plateau (see definition) comes by talk {paper_talks} + {PLATEAU_SLACK}, and the "
+                    f"plateau (the knee, see definition) comes by talk {paper_talks} + {PLATEAU_SLACK}, "
+                    "and the "
                     "adapted model "
                     "ends above the non-adapting one; partly if only the gain is significant; otherwise "
                     "does not "

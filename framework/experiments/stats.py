@@ -14,8 +14,11 @@ groups have unequal spread, so we use rank tests:
   seeded percentile bootstrap confidence intervals (of a mean, of a difference of two means,
   of any statistic of resampled items, optionally resampling whole groups such as all rounds
   of one simulated talk, which are not independent).
-* :func:`plateau` - how many talks a learning curve needs to reach its final level (the
-  definition is in the function's docstring and is quoted in the report).
+* :func:`knee` - how many talks a learning curve needs to reach its plateau: the knee of a
+  broken-stick (segmented) regression of the mean curve, with a bootstrap CI over repetitions
+  (:data:`KNEE_DEFINITION`, quoted in the report). :func:`plateau` is the simpler band rule
+  (first talk from which a smoothed curve stays near its final level), reported beside it: it
+  is sensitive to talk-to-talk noise wider than its band.
 
 Every random step takes a seed; the same inputs and seed give the same numbers.
 """
@@ -402,4 +405,112 @@ def plateau(
         tolerance=tolerance,
         smoothing=smoothing,
         final_window=window,
+    )
+
+
+@dataclass(frozen=True)
+class Knee:
+    """Where a learning curve stops rising: the knee of a broken-stick fit (see :func:`knee`)."""
+
+    #: 1-based talk of the knee; 1 if the fitted slope before it is not positive (nothing to
+    #: learn); None if the best knee is the last talk (still rising at the end)
+    talks: int | None
+    #: the fitted plateau level (the constant after the knee) and slope per talk before it
+    level: float
+    slope: float
+    #: percentile-bootstrap CI of the knee over repetitions (None: beyond the last talk, or
+    #: not computed because only one curve was given)
+    low: int | None
+    high: int | None
+    confidence: float
+    n_boot: int
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+KNEE_DEFINITION = (
+    "talks to plateau = the knee of a broken-stick (segmented) least-squares fit of the mean reward "
+    "per talk over the {reps} individuals: a straight line up to talk k and a constant from talk k "
+    "on, with k chosen among every talk by the smallest squared error; 1 if the fitted slope before "
+    "the knee is not positive (nothing to learn), not reached if the best k is the last talk. The "
+    "{conf:.0%} CI resamples the individuals ({boot} percentile-bootstrap resamples). It uses every "
+    "talk, so it is robust to the talk-to-talk noise of a mean over {reps} people."
+)
+
+
+def _knees(curves: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Broken-stick fit of every row of ``curves`` (B x n): knee index k (1..n), slope, level.
+
+    For knee ``k`` the model is ``level + slope * (min(t, k) - k)`` (t = 1..n); both
+    coefficients are the closed-form simple regression on ``x_k = min(t, k) - k``, and the
+    residual sum of squares is ``Syy - Sxy^2 / Sxx`` (``Syy`` for k = 1, a constant). Ties go to
+    the earliest knee.
+    """
+    B, n = curves.shape
+    t = np.arange(1, n + 1, dtype=np.float64)
+    ks = np.arange(1, n + 1, dtype=np.float64)
+    X = np.minimum(t[None, :], ks[:, None]) - ks[:, None]  # K x n
+    xm = X.mean(axis=1)
+    xc = X - xm[:, None]
+    sxx = (xc**2).sum(axis=1)  # K; 0 for k = 1
+    cm = curves.mean(axis=1)
+    cc = curves - cm[:, None]
+    syy = (cc**2).sum(axis=1)  # B
+    sxy = cc @ xc.T  # B x K
+    safe = np.where(sxx > 0, sxx, 1.0)
+    slope = np.where(sxx > 0, sxy / safe, 0.0)
+    sse = syy[:, None] - slope * sxy
+    best = np.argmin(sse, axis=1)
+    rows = np.arange(B)
+    s = slope[rows, best]
+    level = cm - s * xm[best]
+    return best + 1, s, level
+
+
+def knee(
+    curves: Sequence[Sequence[float]] | np.ndarray,
+    *,
+    n_boot: int = 1000,
+    confidence: float = 0.95,
+    seed: int = 0,
+) -> Knee:
+    """Talks a rising learning curve needs to reach its plateau, with a bootstrap CI.
+
+    ``curves``: one row per repetition (e.g. one simulated individual), one column per talk; a
+    1-D sequence is one curve (no CI). The knee is fitted to the mean curve (see
+    :data:`KNEE_DEFINITION`); the CI refits it on the mean of ``n_boot`` resamples of the rows.
+    """
+    mat = np.asarray(curves, dtype=np.float64)
+    if mat.ndim == 1:
+        mat = mat[None, :]
+    if mat.ndim != 2 or mat.size == 0:
+        raise ValueError("knee needs a non-empty curve or a (repetitions x talks) matrix")
+    n_rep, n = mat.shape
+
+    def talks_of(k: np.ndarray, s: np.ndarray) -> np.ndarray:
+        out = np.where(s > 0, k, 1).astype(np.float64)
+        return np.where((s > 0) & (k == n) & (n > 1), np.inf, out)
+
+    k, s, level = _knees(mat.mean(axis=0, keepdims=True))
+    est = talks_of(k, s)[0]
+    low = high = None
+    if n_rep > 1 and n_boot > 0:
+        rng = np.random.default_rng(seed)
+        idx = rng.integers(0, n_rep, size=(n_boot, n_rep))
+        kb, sb, _ = _knees(mat[idx].mean(axis=1))
+        boots = talks_of(kb, sb)
+        alpha = (1.0 - confidence) / 2.0
+        lo = float(np.quantile(boots, alpha, method="lower"))
+        hi = float(np.quantile(boots, 1.0 - alpha, method="higher"))
+        low = int(lo) if np.isfinite(lo) else None
+        high = int(hi) if np.isfinite(hi) else None
+    return Knee(
+        talks=int(est) if np.isfinite(est) else None,
+        level=float(level[0]),
+        slope=float(s[0]),
+        low=low,
+        high=high,
+        confidence=confidence,
+        n_boot=n_boot if n_rep > 1 else 0,
     )
