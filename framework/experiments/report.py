@@ -248,7 +248,7 @@ def write_report(out: Path, protocol: dict[str, Any], *, runs: list[dict[str, An
     L.append("")
     L.append(
         f"- Python {env['python']} on {env['platform']} ({env['machine']}), {env['cores']} cores; commit "
-        f"{env['commit']}"
+        f"{env['commit']} (when the report was written; each run below names its own)"
     )
     L.append("- " + ", ".join(f"{k} {v}" for k, v in env["versions"].items()))
     L.append(f"- Protocol (counts and seeds): `{json.dumps(protocol, sort_keys=True)}`")
@@ -263,9 +263,10 @@ def write_report(out: Path, protocol: dict[str, Any], *, runs: list[dict[str, An
             if load
             else ""
         )
+        commit = f", commit {r['commit']}" if r.get("commit") else ""
         L.append(
-            f"- Run {r.get('started', '')}: `{r.get('command', '')}`, backend {r.get('backend', '')}, "
-            f"wall time {r.get('wall_s', 0.0):.1f} s{load_s} ({parts})"
+            f"- Run {r.get('started', '')}: `{r.get('command', '')}`{commit}, "
+            f"backend {r.get('backend', '')}, wall time {r.get('wall_s', 0.0):.1f} s{load_s} ({parts})"
         )
     L.append("")
     L.append(f"Report written {time.strftime('%Y-%m-%d %H:%M:%S')}.")

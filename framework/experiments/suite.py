@@ -15,7 +15,7 @@ from typing import Any
 
 from framework.errors import ConfigError
 from framework.experiments.common import Protocol
-from framework.experiments.report import EXPERIMENTS, record_run, write_report
+from framework.experiments.report import EXPERIMENTS, environment, record_run, write_report
 from framework.experiments.runner import Runner, write_json_atomic
 
 NAMES: tuple[str, ...] = tuple(name for name, _ in EXPERIMENTS)
@@ -50,6 +50,7 @@ def run_experiments(
         entry = {
             "started": started,
             "command": command,
+            "commit": environment(out)["commit"],
             "backend": runner.description,
             "wall_s": time.perf_counter() - t0,
             "experiments": list(names),
