@@ -469,7 +469,7 @@ def _knees(curves: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def knee(
-    curves: Sequence[Sequence[float]] | np.ndarray,
+    curves: Sequence[float] | Sequence[Sequence[float]] | np.ndarray,
     *,
     n_boot: int = 1000,
     confidence: float = 0.95,
