@@ -202,11 +202,19 @@ def run(runner: Runner, p: Protocol) -> dict[str, Any]:
             for c in curves.values()
             if c["model"] == m and c["variant"] == "retrain"
         }
+        fits = {
+            f"{MODEL_TITLES.get(m, m)} {c['variant']}": (
+                c["plateau"]["talks"], c["plateau"]["level"], c["plateau"]["slope"]
+            )
+            for c in curves.values()
+            if c["model"] == m and c["variant"] == "retrain" and c["plateau"]["talks"] is not None
+        }
         fig = plots.learning_curves(
             sel,
             out / f"fig7_{m}.png",
             plateaus=pls,
-            title=f"Adaptation of {MODEL_TITLES.get(m, m)}: mean reward per talk "
+            fits=fits,
+            title=f"Adaptation of {MODEL_TITLES.get(m, m)}: mean reward per talk\n"
             f"({p.repetitions} individuals, 95% bootstrap band)",
         )
         figures.append(

@@ -76,8 +76,13 @@ def learning_curves(
     xlabel: str = "talk",
     ylabel: str = "mean reward per decision",
     plateaus: Mapping[str, int | None] | None = None,
+    fits: Mapping[str, tuple[int, float, float]] | None = None,
 ) -> Path:
-    """One line per method (mean) with a shaded band (low, high); talks are numbered from 1."""
+    """One line per method (mean) with a shaded band (low, high); talks are numbered from 1.
+
+    ``plateaus`` marks a talk per method with a dotted vertical line; ``fits`` draws a method's
+    broken-stick fit ``(knee, level, slope)`` (:func:`framework.experiments.stats.knee`) dashed.
+    """
     fig, ax = plt.subplots(figsize=(7.5, 4.5))
     for i, (name, (mean, low, high)) in enumerate(curves.items()):
         m = np.asarray(mean, dtype=float)
@@ -90,6 +95,11 @@ def learning_curves(
         t = (plateaus or {}).get(name)
         if t is not None:
             ax.axvline(t, color=color, ls=":", lw=1)
+        fit = (fits or {}).get(name)
+        if fit is not None:
+            k, level, slope = fit
+            ax.plot(x, level + slope * (np.minimum(x, k) - k), color=color, ls="--", lw=1.2,
+                    label=f"{name}: broken-stick fit, knee at talk {k}")
     ax.set_title(title)
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
