@@ -197,11 +197,6 @@ def run(runner: Runner, p: Protocol) -> dict[str, Any]:
             if c["model"] == m
             for v in [c["variant"]]
         }
-        pls = {
-            f"{MODEL_TITLES.get(m, m)} {c['variant']}": c["plateau"]["talks"]
-            for c in curves.values()
-            if c["model"] == m and c["variant"] == "retrain"
-        }
         fits = {
             f"{MODEL_TITLES.get(m, m)} {c['variant']}": (
                 c["plateau"]["talks"], c["plateau"]["level"], c["plateau"]["slope"]
@@ -212,7 +207,7 @@ def run(runner: Runner, p: Protocol) -> dict[str, Any]:
         fig = plots.learning_curves(
             sel,
             out / f"fig7_{m}.png",
-            plateaus=pls,
+            plateaus={name: fit[0] for name, fit in fits.items()},
             fits=fits,
             title=f"Adaptation of {MODEL_TITLES.get(m, m)}: mean reward per talk\n"
             f"({p.repetitions} individuals, 95% bootstrap band)",

@@ -97,20 +97,21 @@ def run(runner: Runner, p: Protocol) -> dict[str, Any]:
     }
     results = runner.run(NAME, params, units, jobs=1, label="timing: decisions per model (one at a time)")
     trained = trained_models(runner, p, p.models, ("none",))
-    times = {m: np.asarray(results[m]["decision_ms"]) for m in p.models}
+    rows = [*p.models, *([COMPILED] if COMPILED in results else [])]
+    times = {m: np.asarray(results[m]["decision_ms"]) for m in rows}
     summary: dict[str, Any] = {
         m: {
-            **describe(t).to_dict(),
-            "total_s": float(t.sum() / 1000.0),
+            **describe(times[m]).to_dict(),
+            "total_s": float(times[m].sum() / 1000.0),
             "size_mb": trained[f"{m}-none"]["size_bytes"] / 1e6,
         }
-        for m, t in times.items()
+        for m in p.models
     }
     # beyond the paper (kept out of `summary`, which the claims read)
     extra: dict[str, Any] = {}
     findings: list[str] = []
-    if COMPILED in results:
-        t = np.asarray(results[COMPILED]["decision_ms"])
+    if COMPILED in times:
+        t = times[COMPILED]
         extra[COMPILED] = {**describe(t).to_dict(), "total_s": float(t.sum() / 1000.0)}
         learned = [m for m in LEARNED if m in summary]
         fastest = min(learned, key=lambda m: summary[m]["median"])
@@ -123,17 +124,15 @@ def run(runner: Runner, p: Protocol) -> dict[str, Any]:
             f"among the paper's rows ({fastest}). Not judged: the paper timed LightGBM's own "
             "predict (the LightGBM row)."
         )
-    rows = [*p.models, *extra]
-    all_times = {**times, **{k: np.asarray(results[k]["decision_ms"]) for k in extra}}
     csv_path = out / "decision_times.csv"
     with csv_path.open("w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh, lineterminator="\n")
         w.writerow(["model", "interaction", "decision_ms"])
         for m in rows:
-            for i, t in enumerate(all_times[m]):
+            for i, t in enumerate(times[m]):
                 w.writerow([m, i, f"{t:.6g}"])
     fig = plots.box_plot(
-        {_title(m): all_times[m] for m in rows},
+        {_title(m): times[m] for m in rows},
         out / "fig6_decision_time.png",
         title=f"Time of adaptive_decision over {p.interactions} interactions per model",
         ylabel="decision time (ms, log scale)",
