@@ -1,8 +1,8 @@
 """Suite-wide test settings.
 
 * matplotlib renders off-screen (Agg);
-* ``HRI_DATA_DIR`` points at a per-session temporary folder unless the caller set one, so tests
-  never read or write the user's real model cache;
+* ``HRI_DATA_DIR`` points at a per-session temporary folder (one per xdist worker) unless the
+  caller set one, so tests never read or write the user's real model cache;
 * every script the loader accepts during the suite (shipped scripts and every script a test
   writes) must also validate against the JSON Schema ``hri schema`` generates, read as an editor
   reads it (YAML 1.2): the loader and the schema come from one grammar, and this keeps them
@@ -22,6 +22,14 @@ import pytest
 os.environ.setdefault("MPLBACKEND", "Agg")
 if "HRI_DATA_DIR" not in os.environ:
     os.environ["HRI_DATA_DIR"] = tempfile.mkdtemp(prefix="hri-test-data-")
+    os.environ["_HRI_TEST_OWNS_DATA_DIR"] = "1"
+if os.environ.get("_HRI_TEST_OWNS_DATA_DIR") and os.environ.get("PYTEST_XDIST_WORKER"):
+    # each xdist worker inherits the controller's folder: give it one of its own below it, so
+    # workers never bootstrap the same model cache at the same time
+    worker_dir = Path(os.environ["HRI_DATA_DIR"]) / os.environ["PYTEST_XDIST_WORKER"]
+    worker_dir.mkdir(exist_ok=True)
+    os.environ["HRI_DATA_DIR"] = str(worker_dir)
+    os.environ.pop("_HRI_TEST_OWNS_DATA_DIR")
 
 
 @pytest.fixture(autouse=True, scope="session")

@@ -81,9 +81,19 @@ class Broker:
         self.folder = folder
         self.folder.mkdir(parents=True, exist_ok=True)
         self.port = port or free_port()
+        self._port_given = port is not None
         self.users = users
         self.config = folder / "mosquitto.conf"
         self.log = folder / "mosquitto.log"
+        self._extra = (max_queued_messages, extra_config)
+        self._write_config()
+        self.proc: subprocess.Popen[bytes] | None = None
+        self.starts = 0
+
+    def _write_config(self) -> None:
+        max_queued_messages, extra_config = self._extra
+        users = self.users
+        folder = self.folder
         lines = [
             f"listener {self.port} 127.0.0.1",
             "persistence false",
@@ -106,8 +116,6 @@ class Broker:
         if extra_config:
             lines.append(extra_config)
         self.config.write_text("\n".join(lines) + "\n")
-        self.proc: subprocess.Popen[bytes] | None = None
-        self.starts = 0
 
     @property
     def url(self) -> str:
@@ -116,9 +124,21 @@ class Broker:
     def url_with(self, user: str, password: str) -> str:
         return f"mqtt://{user}:{password}@127.0.0.1:{self.port}"
 
-    def start(self, timeout: float = 10.0) -> None:
+    def start(self, timeout: float = 30.0) -> None:
+        """Start the broker; it is up once it listens on its port (its own log says so: another
+        test process's broker may hold a port chosen at the same time, then a new one is tried)."""
+        for _ in range(5):
+            if self._start(timeout):
+                return
+            if self._port_given or self.starts > 1:
+                break
+            self.port = free_port()  # the port was taken meanwhile (tests run in parallel)
+            self._write_config()
+        raise RuntimeError(f"mosquitto could not listen on {self.port}: {self.log.read_text()[-2000:]}")
+
+    def _start(self, timeout: float) -> bool:
         if self.proc is not None and self.proc.poll() is None:
-            return
+            return True
         log = open(self.log, "ab")  # noqa: SIM115 - handed to the child
         self.proc = subprocess.Popen(
             [self.binary, "-c", str(self.config)],
@@ -131,14 +151,23 @@ class Broker:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             if self.proc.poll() is not None:
+                if "Address already in use" in self.log.read_text(errors="replace"):
+                    self.proc = None
+                    return False
                 raise RuntimeError(
                     f"mosquitto exited with {self.proc.returncode}: {self.log.read_text()[-2000:]}"
                 )
             try:
                 with socket.create_connection(("127.0.0.1", self.port), timeout=0.2):
-                    return
+                    pass
             except OSError:
                 time.sleep(0.02)
+                continue
+            # the port answers; it is ours if our broker is still running a moment later (one that
+            # found the port taken by another test process's broker exits at once)
+            time.sleep(0.2)
+            if self.proc.poll() is None:
+                return True
         raise RuntimeError(f"mosquitto did not listen on {self.port} within {timeout}s")
 
     def kill(self) -> None:
