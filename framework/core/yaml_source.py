@@ -82,14 +82,14 @@ class _BoundedLoader(yaml.SafeLoader):
         if self.check_event(yaml.AliasEvent):
             self._aliases += 1
             if self._aliases > MAX_ALIASES:
-                mark = self.peek_event().start_mark
+                mark = self.peek_event().start_mark  # type: ignore[no-untyped-call]
                 raise _Abort(
                     Problem(self._file, mark.line + 1, mark.column + 1,
                             f"too many aliases (more than {MAX_ALIASES}); refusing to expand")
                 )
         self._depth += 1
         if self._depth > MAX_DEPTH:
-            mark = self.peek_event().start_mark
+            mark = self.peek_event().start_mark  # type: ignore[no-untyped-call]
             raise _Abort(
                 Problem(self._file, mark.line + 1, mark.column + 1,
                         f"document nested deeper than {MAX_DEPTH} levels")

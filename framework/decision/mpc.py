@@ -104,7 +104,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, Protocol, cast
 
 import numpy as np
 
@@ -306,7 +306,8 @@ def terminal_weight(tail: float | None, discount: float) -> float:
         return 0.0 if discount >= 1.0 else 1.0 / (1.0 - discount)
     if discount >= 1.0:
         return tail
-    return (1.0 - discount ** tail) / (1.0 - discount)
+    out: float = (1.0 - discount ** tail) / (1.0 - discount)
+    return out
 
 
 def change_never_pays(levels: np.ndarray) -> np.ndarray:
@@ -647,8 +648,8 @@ class MPCDecision(DecisionModule):
                 and getattr(model.model, "booster_", None) is not None):
             inner = self._scorer(model.model, path)  # an adapted LightGBM, made optimistic
             if inner is model.model:
-                return model
-            wrapper = copy.copy(model)  # shares the adapter's live try counts
+                return cast("UserModel", model)
+            wrapper: UserModel = copy.copy(model)  # shares the adapter's live try counts
             wrapper.model = inner
             return wrapper
         if getattr(model, "booster_", None) is None:

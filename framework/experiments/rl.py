@@ -61,7 +61,8 @@ class LinUCB:
         self.rng = np.random.default_rng(seed)
 
     def theta(self) -> np.ndarray:
-        return np.einsum("aij,aj->ai", self.A_inv, self.b)
+        out: np.ndarray = np.einsum("aij,aj->ai", self.A_inv, self.b)
+        return out
 
     def act(self, x: np.ndarray, explore: bool = True) -> int:
         mean = self.theta() @ x

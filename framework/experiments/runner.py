@@ -212,10 +212,12 @@ class Runner(AbstractContextManager["Runner"]):
         logging.getLogger("distributed").setLevel(logging.WARNING)  # no INFO chatter on the console
         try:
             if self.scheduler:
-                self._client = self._stack.enter_context(Client(self.scheduler, timeout=self.connect_timeout))
+                self._client = self._stack.enter_context(
+                    Client(self.scheduler, timeout=self.connect_timeout)  # type: ignore[no-untyped-call]
+                )
             else:
                 cluster = self._stack.enter_context(
-                    LocalCluster(
+                    LocalCluster(  # type: ignore[no-untyped-call]
                         n_workers=self.jobs,
                         threads_per_worker=1,
                         processes=True,
@@ -223,7 +225,7 @@ class Runner(AbstractContextManager["Runner"]):
                         silence_logs=logging.WARNING,
                     )
                 )
-                self._client = self._stack.enter_context(Client(cluster))
+                self._client = self._stack.enter_context(Client(cluster))  # type: ignore[no-untyped-call]
         except (OSError, TimeoutError) as e:
             raise ConfigError(f"cannot reach the Dask scheduler {self.scheduler!r}: {e}") from None
 

@@ -64,7 +64,8 @@ class RewardFunction:
 
     def from_vectors(self, before13: np.ndarray, after13: np.ndarray) -> np.ndarray:
         """Vectorised R over rows of 13 columns (7 emotion + 6 gaze shares)."""
-        return (np.asarray(after13) - np.asarray(before13)) @ self.weights
+        out: np.ndarray = (np.asarray(after13) - np.asarray(before13)) @ self.weights
+        return out
 
 
 PAPER_REWARD = RewardFunction()

@@ -157,7 +157,8 @@ class VotingEnsemble(UserModel):
         self.members_ = [clone(m).fit(X, y, sample_weight=sample_weight) for m in self.members]
 
     def _predict_proba(self, X: np.ndarray) -> np.ndarray:
-        return np.mean([m.predict_proba(X) for m in self.members_], axis=0)
+        out: np.ndarray = np.mean([m.predict_proba(X) for m in self.members_], axis=0)
+        return out
 
 
 @dataclass(frozen=True)

@@ -51,7 +51,8 @@ def encode_robot(robot: ExpressiveState) -> np.ndarray:
     from framework.interaction.features import state_vector
     from framework.interaction.observation import RoundObservation
 
-    return state_vector(RoundObservation(), robot)[ROBOT_COLS]
+    out: np.ndarray = state_vector(RoundObservation(), robot)[ROBOT_COLS]
+    return out
 
 
 def _robot_tables() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -330,7 +331,8 @@ def level_features(user: np.ndarray, levels: np.ndarray, strategy: np.ndarray,
 
 
 def _n_level_features() -> int:
-    return level_features(np.zeros((1, len(USER_COLS))), np.zeros((1, 6)), np.zeros(1), np.zeros(1)).shape[1]
+    features = level_features(np.zeros((1, len(USER_COLS))), np.zeros((1, 6)), np.zeros(1), np.zeros(1))
+    return int(features.shape[1])
 
 
 #: Columns of :func:`level_features` that do not depend on the user (the robot part).
@@ -461,7 +463,8 @@ class LevelModel:
         if self.leverage_ is None or self.resid_cov_ is None:
             raise RuntimeError("LevelModel is not fitted")
         var = float(weights @ self.resid_cov_ @ weights)
-        return np.sqrt(var * self.leverage_[GAZE_STRATEGIES.index(gaze_strategy)])
+        out: np.ndarray = np.sqrt(var * self.leverage_[GAZE_STRATEGIES.index(gaze_strategy)])
+        return out
 
     def predict_shares(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """(n, 13) expected after-shares of sample rows (for checks; the planner uses tables)."""

@@ -436,7 +436,7 @@ class MqttTransport(Transport):
         """Let each socket wake-up read up to ``batch`` packets (paho reads about one per
         in-flight message): under a flood, messages then wait in our per-topic queues, where
         another topic's message is not behind the flood, instead of in the socket's byte stream."""
-        from paho.mqtt.client import MQTTErrorCode  # paho is aiomqtt's own dependency
+        from paho.mqtt.enums import MQTTErrorCode  # paho is aiomqtt's own dependency
 
         def loop_read(max_packets: int = 1) -> MQTTErrorCode:
             for _ in range(batch):
@@ -444,7 +444,8 @@ class MqttTransport(Transport):
                     return MQTTErrorCode.MQTT_ERR_NO_CONN
                 rc = paho._packet_read()
                 if rc > 0:
-                    return paho._loop_rc_handle(rc)
+                    handled: MQTTErrorCode = paho._loop_rc_handle(rc)
+                    return handled
                 if rc == MQTTErrorCode.MQTT_ERR_AGAIN:
                     break
             return MQTTErrorCode.MQTT_ERR_SUCCESS

@@ -40,7 +40,8 @@ def _photo(name: str) -> np.ndarray:
     img = getattr(data, name)()
     if img.ndim == 2:
         img = np.stack([img] * 3, axis=-1)
-    return cv2.cvtColor(img[..., :3].astype(np.uint8), cv2.COLOR_RGB2BGR)
+    out: np.ndarray = cv2.cvtColor(img[..., :3].astype(np.uint8), cv2.COLOR_RGB2BGR)
+    return out
 
 
 def frame_of(shot: Shot, i: int, cache: dict[str, np.ndarray] | None = None) -> np.ndarray:

@@ -57,7 +57,7 @@ _CLOSE_JSON = json.dumps({"sid": _SID, "kind": CLOSE_KIND})
 DURABLE_LOCK = threading.RLock()
 
 
-class _SyncHost(durable_engine.Host):
+class _SyncHost(durable_engine.Host):  # type: ignore[misc]  # durable_rules has no type hints
     """A durable_rules Host without the background dispatch threads (we drive it synchronously)."""
 
     def _run(self) -> None:  # durable starts 0.2 s timer threads here; not needed

@@ -66,7 +66,7 @@ def as_inputs(X: Any, n_features: int | None = N_INPUTS) -> np.ndarray:
     return arr
 
 
-class UserModel(Plugin, ClassifierMixin, BaseEstimator):
+class UserModel(Plugin, ClassifierMixin, BaseEstimator):  # type: ignore[misc]  # sklearn is untyped
     """Base class of every user model (see the module docs for the contract).
 
     Subclasses implement :meth:`_fit` (on int labels) and :meth:`_predict_proba` (returning
@@ -116,7 +116,8 @@ class UserModel(Plugin, ClassifierMixin, BaseEstimator):
 
     def predict(self, X: Any) -> np.ndarray:
         """The most probable label for every row."""
-        return self.classes_[np.argmax(self.predict_proba(X), axis=1)]
+        out: np.ndarray = self.classes_[np.argmax(self.predict_proba(X), axis=1)]
+        return out
 
     @abstractmethod
     def _fit(self, X: np.ndarray, y: np.ndarray, sample_weight: np.ndarray | None) -> None:

@@ -66,7 +66,8 @@ class OneRuleModel(UserModel):
     def _edges(self, col: np.ndarray) -> np.ndarray:
         values = np.unique(col)
         if len(values) <= self.n_bins:
-            return (values[:-1] + values[1:]) / 2.0
+            out: np.ndarray = (values[:-1] + values[1:]) / 2.0
+            return out
         qs = np.quantile(col, np.linspace(0, 1, self.n_bins + 1)[1:-1])
         return np.unique(qs)
 

@@ -422,7 +422,8 @@ class CompiledLightGBM:
         return lightgbm_softmax(self.predict_raw(X))
 
     def predict(self, X: Any) -> np.ndarray:
-        return self.classes_[np.argmax(self.predict_proba(X), axis=1)]
+        out: np.ndarray = self.classes_[np.argmax(self.predict_proba(X), axis=1)]
+        return out
 
     def describe(self) -> str:
         src = "cached" if self.from_cache else f"compiled in {self.compile_s:.1f} s"

@@ -55,7 +55,8 @@ class IsolationForestMethod(OutlierMethod):
 
     def mask(self, X: np.ndarray, contamination: float, seed: int) -> np.ndarray:
         det = IsolationForest(contamination=contamination, random_state=seed, n_jobs=1)
-        return np.asarray(det.fit_predict(X)) == 1
+        out: np.ndarray = np.asarray(det.fit_predict(X)) == 1
+        return out
 
 
 @register_outlier_method
@@ -65,7 +66,8 @@ class LocalOutlierFactorMethod(OutlierMethod):
 
     def mask(self, X: np.ndarray, contamination: float, seed: int) -> np.ndarray:
         det = LocalOutlierFactor(contamination=contamination, n_neighbors=min(20, X.shape[0] - 1))
-        return np.asarray(det.fit_predict(X)) == 1
+        out: np.ndarray = np.asarray(det.fit_predict(X)) == 1
+        return out
 
 
 @register_outlier_method

@@ -169,7 +169,7 @@ class _DirectPredictor:
     """LightGBM's C predict called directly with ``num_threads=1`` (no per-call Python checks)."""
 
     def __init__(self, booster: lgb.Booster) -> None:
-        from lightgbm.basic import _LIB, _c_str, _safe_call
+        from lightgbm.basic import _LIB, _c_str, _safe_call  # type: ignore[attr-defined]
 
         self._lib = _LIB
         self._safe_call = _safe_call
@@ -241,7 +241,8 @@ class LightGBMModel(UserModel):
         if X.shape[0] <= self.SMALL_BATCH:
             direct = getattr(self, "_direct", None)
             if direct is not None:
-                return direct(X)
+                out: np.ndarray = direct(X)
+                return out
             return np.asarray(self.booster_.predict(X, num_threads=1))
         return np.asarray(self.booster_.predict(X))
 
