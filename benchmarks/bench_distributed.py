@@ -9,7 +9,7 @@
   difference.
 * ``flood_quiet_roundtrip_ms_p99`` / ``flood_roundtrip_ms_p99`` (and ``_median``) - the same
   MQTT decisions of a well-behaved client, side by side in one run: without and then while
-  another client (``tests/flood.py``, its own process and connection) floods the service with
+  another client (``tests/support/flood.py``, its own process and connection) floods the service with
   2,000 decide requests/s; ``flood_fallbacks`` counts the well-behaved client's decisions that
   fell back (the issue-11 finding: 7 of 12), ``flood_served`` the flooder's requests the service
   applied and ``flood_dropped`` those it dropped at the flooder's own queues.
@@ -108,14 +108,13 @@ async def _measure(rd: Any, contexts: list[Any], warmup: int) -> list[float]:
 
 
 def roundtrips(model: Path, contexts: list[Any]) -> dict[str, float]:
-    sys.path.insert(0, str(ROOT / "tests"))
-    from mosquitto import Broker, mosquitto_binary
-
+    sys.path.insert(0, str(ROOT))  # the test suite's broker helper: tests.support.mosquitto
     from framework.core.bus import EventBus
     from framework.core.clock import WallClock
     from framework.decision.remote import RemoteDecision
     from framework.decision.service import DecisionService
     from framework.mqtt.transport import MqttTransport
+    from tests.support.mosquitto import Broker, mosquitto_binary
 
     figures: dict[str, float] = {}
     # In-process: the service on the same bus, same model and protocol.
@@ -202,7 +201,7 @@ FLOOD_RATE = 2000  # requests/s, as in the issue
 
 def _under_flood(url: str, contexts: list[Any]) -> dict[str, float]:
     """The p99 of a well-behaved client (one decision every 50 ms, a robot's pace is far slower)
-    without a flood, then while ``tests/flood.py`` floods the service; bounded in count."""
+    without a flood, then while ``tests/support/flood.py`` floods the service; bounded in count."""
     from framework.core.bus import EventBus
     from framework.core.clock import WallClock
     from framework.decision.remote import RemoteDecision
@@ -230,7 +229,8 @@ def _under_flood(url: str, contexts: list[Any]) -> dict[str, float]:
             # Enough requests to outlast the measurement (~60 decisions every 50 ms, plus slack).
             count = int(FLOOD_RATE * (len(contexts) * 0.06 + 3))
             flood = await asyncio.create_subprocess_exec(
-                sys.executable, str(ROOT / "tests" / "flood.py"), url, "flooder", str(FLOOD_RATE), str(count),
+                sys.executable, str(ROOT / "tests" / "support" / "flood.py"), url, "flooder", str(FLOOD_RATE),
+                str(count),
                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
             )
             await asyncio.sleep(1.0)  # the flood is on

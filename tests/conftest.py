@@ -34,9 +34,8 @@ if os.environ.get("_HRI_TEST_OWNS_DATA_DIR") and os.environ.get("PYTEST_XDIST_WO
 
 @pytest.fixture(autouse=True, scope="session")
 def _accepted_scripts_match_the_schema() -> Iterator[None]:
-    from schema_check import load_yaml12, schema_errors
-
     from framework.dsl import loader
+    from tests.support.schema_check import load_yaml12, schema_errors
 
     original = loader._load
 

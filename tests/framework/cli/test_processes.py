@@ -1,0 +1,216 @@
+"""Processes and signals (issue 11): worker processes die with their parent, a lock held by a
+dead process never blocks the next run, SIGTERM stops like Ctrl-C. Every probe runs ``hri`` in
+its own session (process group) with deadlines, and the group is killed at the end whatever
+happened, so a regression fails the test without leaving processes behind."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from tests.support.paths import REPO_ROOT
+
+SCRIPT = str(REPO_ROOT / "activity_scripts" / "job_interview.yaml")
+
+
+def _stat(pid: int) -> tuple[str, int] | None:
+    """(state, ppid) of a live process, None when it is gone (a zombie counts as gone)."""
+    try:
+        text = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    state, ppid = text[text.rindex(")") + 2 :].split()[:2]
+    return None if state in ("Z", "X") else (state, int(ppid))
+
+
+def descendants(pid: int) -> set[int]:
+    """Every live process below ``pid``."""
+    parents: dict[int, int] = {}
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            st = _stat(int(entry))
+            if st is not None:
+                parents[int(entry)] = st[1]
+    out: set[int] = set()
+    frontier = {pid}
+    while frontier:
+        frontier = {c for c, p in parents.items() if p in frontier and c not in out}
+        out |= frontier
+    return out
+
+
+def wait_until(cond: object, timeout: float, what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if cond():  # type: ignore[operator]
+            return
+        time.sleep(0.1)
+    raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
+
+
+def start(*argv: str, env: dict[str, str]) -> subprocess.Popen[str]:
+    return subprocess.Popen(
+        [sys.executable, "-m", "framework.cli.main", *argv],
+        cwd=REPO_ROOT,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+
+
+@pytest.fixture
+def procs() -> Iterator[list[subprocess.Popen[str]]]:
+    """Processes a test starts; their process groups (and every descendant) are killed at the end."""
+    started: list[subprocess.Popen[str]] = []
+    watched: set[int] = set()
+    yield started
+    for p in started:
+        watched |= descendants(p.pid)
+        try:
+            os.killpg(p.pid, signal.SIGKILL)
+        except OSError:
+            pass
+        p.kill()
+        p.communicate(timeout=30)
+    for pid in watched:
+        if _stat(pid) is not None:
+            os.kill(pid, signal.SIGKILL)
+
+
+def _env(tmp_path: Path) -> dict[str, str]:
+    return {
+        **os.environ,
+        "HRI_DATA_DIR": str(tmp_path / "data"),
+        "HRI_BACKGROUND_COMPILE": "0",
+        "PYTHONUNBUFFERED": "1",
+    }
+
+
+def _workers_of(proc: subprocess.Popen[str], n: int, timeout: float = 120) -> set[int]:
+    wait_until(
+        lambda: len(descendants(proc.pid)) >= n or proc.poll() is not None, timeout, f"{n} worker processes"
+    )
+    assert proc.poll() is None, proc.communicate()
+    return descendants(proc.pid)
+
+
+def _all_gone(pids: set[int], timeout: float = 30) -> None:
+    wait_until(
+        lambda: all(_stat(p) is None for p in pids),
+        timeout,
+        f"the workers {sorted(p for p in pids if _stat(p) is not None)} to die with their parent",
+    )
+
+
+GENERATE = ("generate", "--sims", "1500", "--workers", "2", "--seed", "3", "--no-progress")
+
+
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
+def test_generate_workers_die_with_it_and_the_resume_proceeds(
+    tmp_path: Path, procs: list[subprocess.Popen[str]], sig: int
+) -> None:
+    out = tmp_path / "d.csv"
+    env = _env(tmp_path)
+    first = start(*GENERATE, "--out", str(out), env=env)
+    procs.append(first)
+    parts = out.with_name(out.name + ".parts")
+    wait_until(
+        lambda: len(list(parts.glob("chunk_*.csv"))) >= 2 or first.poll() is not None,
+        180,
+        "two finished chunks",
+    )
+    workers = _workers_of(first, 2)
+    os.kill(first.pid, sig)
+    first.wait(timeout=60)
+    if sig == signal.SIGTERM:
+        assert first.returncode == 143, first.communicate()
+        assert "Traceback" not in first.communicate()[1]
+    _all_gone(workers)  # before: orphans went on computing and held the output lock
+    second = start(*GENERATE, "--out", str(out), env=env)
+    procs.append(second)
+    _, err = second.communicate(timeout=600)
+    assert second.returncode == 0, err  # before: "another 'hri generate' is writing ..."
+    assert out.is_file() and not parts.exists()
+
+
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
+def test_first_run_killed_while_building_the_model_does_not_block_the_next(
+    tmp_path: Path, procs: list[subprocess.Popen[str]], sig: int
+) -> None:
+    env = _env(tmp_path)
+    run = ("run", SCRIPT, "--talks", "1", "-q")
+    first = start(*run, env=env)
+    procs.append(first)
+    workers = _workers_of(first, 2, timeout=180)  # generating the default model's dataset
+    os.kill(first.pid, sig)
+    first.wait(timeout=60)
+    if sig == signal.SIGTERM:
+        _, err = first.communicate()
+        assert first.returncode in (130, 143) and "Traceback" not in err, err
+        assert err.strip().splitlines()[-1].startswith("interrupted"), err
+    _all_gone(workers)  # before: they held models/.lock and the next run blocked until killed
+    second = start(*run, env=env)
+    procs.append(second)
+    workers = _workers_of(second, 2, timeout=180)  # it got the lock: it builds the model itself
+    assert second.poll() is None
+
+
+def test_reproduce_sigterm_leaves_no_process(tmp_path: Path, procs: list[subprocess.Popen[str]]) -> None:
+    env = _env(tmp_path)
+    proc = start(
+        "reproduce",
+        "--quick",
+        "--only",
+        "compare",
+        "--jobs",
+        "2",
+        "--no-progress",
+        "--out",
+        str(tmp_path / "out"),
+        env=env,
+    )
+    procs.append(proc)
+    workers = _workers_of(proc, 2, timeout=240)  # loky workers (and loky's resource tracker)
+    workers |= descendants(proc.pid)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143 and "Traceback" not in err, err
+    _all_gone(workers, timeout=60)  # before: 3 processes were left
+
+
+def test_die_with_parent_in_a_plain_pool(tmp_path: Path) -> None:
+    """The initializer itself: a pool's workers end when the process that made them is killed."""
+    code = (
+        "import os, sys, time\n"
+        "from framework.core.workers import process_pool\n"
+        "pool = process_pool(2)\n"
+        "pids = {pool.submit(os.getpid).result() for _ in range(8)}\n"
+        "fs = [pool.submit(time.sleep, 600) for _ in range(2)]\n"
+        "print(' '.join(map(str, sorted(pids))), flush=True)\n"
+        "time.sleep(600)\n"
+    )
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code], cwd=REPO_ROOT, stdout=subprocess.PIPE, text=True, start_new_session=True
+    )
+    try:
+        assert proc.stdout is not None
+        pids = {int(p) for p in proc.stdout.readline().split()}
+        assert pids and all(_stat(p) is not None for p in pids)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+        _all_gone(pids)
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except OSError:
+            pass
+        proc.wait(timeout=30)
