@@ -21,7 +21,7 @@ from actions import ACTIONS
 from framework.cli.main import main
 from framework.core.events import ActionExecuted, ActivityFinished, RobotSpeechStarted
 from framework.runtime.event_log import read_log
-from tests.support.paths import REPO_ROOT
+from tests.support.paths import ACTIVITY_SCRIPTS, REPO_ROOT
 
 DOC = REPO_ROOT / "docs" / "custom_actions.md"
 
@@ -166,7 +166,7 @@ def test_a_duplicate_action_name_from_an_actions_file_names_the_file(tmp_path: P
                       "@register_action\nclass Say(Action):\n    name = 'say'\n\n"
                       "    async def execute(self, ctx, params):\n        return None\n", encoding="utf-8")
     out = subprocess.run([sys.executable, "-m", "framework.cli.main", "validate", "--actions", str(module),
-                          str(REPO_ROOT / "activity_scripts" / "quiz.yaml")],
+                          str(ACTIVITY_SCRIPTS / "quiz.yaml")],
                          capture_output=True, text=True, timeout=120, cwd=REPO_ROOT, check=False)
     assert out.returncode == 2 and "Traceback" not in out.stderr
     [line] = out.stderr.splitlines()

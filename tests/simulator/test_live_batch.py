@@ -11,9 +11,8 @@ from framework.decision.module import Decision, DecisionContext
 from framework.interaction.observation import RoundObservation
 from simulator.batch.talk import simulate_talk
 from simulator.user.persona_user import create_user
-from tests.support.paths import REPO_ROOT
+from tests.support.paths import INTERVIEW
 
-SCRIPT = REPO_ROOT / "activity_scripts" / "job_interview.yaml"
 ACTIONS = ["louder", "gesture_vivid", "nothing", "slower", "gaze_off", "pitch_higher",
            "movements_off", "quieter", "gesture_calm", "faster", "gaze_on", "movements_on"]
 
@@ -32,9 +31,9 @@ def _close(a: RoundObservation, b: RoundObservation) -> None:
 
 @pytest.mark.parametrize("seed,strategy,persona", [(3, "stare", "talkative"), (8, "human", "anxious")])
 def test_live_run_equals_batch_simulation(seed: int, strategy: str, persona: str) -> None:
-    if not SCRIPT.exists():
+    if not INTERVIEW.exists():
         pytest.skip("job interview script not available")
-    live = run_session(SessionConfig(script=SCRIPT, seed=seed, decision="fixed",
+    live = run_session(SessionConfig(script=INTERVIEW, seed=seed, decision="fixed",
                                      decision_options={"actions": ACTIONS}, talks=1, persona=persona,
                                      gaze_strategy=strategy, transcript=False))
     assert live.ok, live.talks[0].error

@@ -1,6 +1,6 @@
 """Shared helpers of the operator console tests: a scoring decision module, recorded runs, a
 WebSocket client standing in for a browser, a session in a background thread, and Debian's
-Chromium under playwright.
+Chromium (the fixtures built on them: tests/framework/runtime/console/conftest.py).
 
 Every wait is for a condition with a generous deadline (:data:`DEADLINE_S`): the tests must pass
 on a loaded 2-core machine.
@@ -15,7 +15,7 @@ import os
 import shutil
 import threading
 import time
-from collections.abc import Callable, Coroutine, Iterator
+from collections.abc import Callable, Coroutine
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, ClassVar, TypeVar
@@ -25,12 +25,11 @@ import pytest
 from framework.app.session import Session, SessionConfig, SessionResult, run_session
 from framework.core.bus import EventBus
 from framework.core.events import ModelAdapted
-from framework.decision.module import DECISION_MODULES, Decision, DecisionContext, DecisionModule, Feedback
-from tests.support.paths import REPO_ROOT
+from framework.decision.module import Decision, DecisionContext, DecisionModule, Feedback
+from tests.support.paths import INTERVIEW
 
 T = TypeVar("T")
 
-INTERVIEW = REPO_ROOT / "activity_scripts" / "job_interview.yaml"
 DEADLINE_S = 60.0
 #: ``HRI_CONSOLE_SCREENSHOTS=docs/console`` makes the browser tests save the page there.
 SCREENSHOTS = os.environ.get("HRI_CONSOLE_SCREENSHOTS", "")
@@ -74,14 +73,6 @@ class ScoringDecision(DecisionModule):
         if self.bus is not None:
             await self.bus.publish(ModelAdapted(talk=talk, module=self.name, strategy="retrain",
                                                 samples=self.samples, added=12, compute_s=0.25))
-
-
-@pytest.fixture(scope="module")
-def scoring() -> Iterator[str]:
-    """:class:`ScoringDecision` registered as a decision module (its name) for a test module."""
-    DECISION_MODULES.register(ScoringDecision.name, ScoringDecision, replace=True)
-    yield ScoringDecision.name
-    DECISION_MODULES.unregister(ScoringDecision.name)
 
 
 def recorded_run(path: Path, *, talks: int = 1, decision: str = ScoringDecision.name, seed: int = 0) -> Path:
@@ -204,18 +195,6 @@ class SessionThread:
         if not self.result.done() and self.console is not None and self.console.loop is not None:
             self.console.loop.call_soon_threadsafe(self.session._on_signal)  # Ctrl-C: stop cleanly
         self._thread.join(DEADLINE_S)
-
-
-@pytest.fixture(scope="module")
-def chromium() -> Iterator[Any]:
-    """Debian's Chromium under playwright (one browser per module; a context per test)."""
-    from playwright.sync_api import expect, sync_playwright
-
-    expect.set_options(timeout=DEADLINE_S * 1000)
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
-        yield browser
-        browser.close()
 
 
 def open_page(browser: Any, url: str) -> Any:

@@ -10,8 +10,9 @@ foreground. The config sets what matters for our tests deliberately:
   so that Mosquitto started as root does not drop to the ``mosquitto`` user and then fail to
   read the config, password file or log in a private temporary folder.
 
-``kill()`` / ``start()`` simulate a broker crash and restart on the same port. Import it from
-tests (``from mosquitto import Broker, broker_fixture``) - it is not a conftest plugin.
+``kill()`` / ``start()`` simulate a broker crash and restart on the same port. The ``broker``
+fixture (tests/framework/conftest.py) is a started anonymous one; tests that need users, ACLs or
+TLS build their own ``Broker``.
 """
 
 from __future__ import annotations
@@ -24,7 +25,6 @@ import signal
 import socket
 import subprocess
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -193,12 +193,3 @@ class Broker:
             time.sleep(down_for)
         self.start()
 
-
-def broker_fixture(tmp_path: Path, **kwargs: object) -> Iterator[Broker]:
-    """Generator body for a fixture: a started broker, stopped afterwards."""
-    b = Broker(tmp_path / "broker", **kwargs)  # type: ignore[arg-type]
-    b.start()
-    try:
-        yield b
-    finally:
-        b.stop()

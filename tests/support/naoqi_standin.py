@@ -1,9 +1,10 @@
 """The stand-in Pepper over real libqi on loopback, and a connected NaoqiRobot, for the NAOqi tests.
 
-Import it from tests (``from naoqi_standin import ...``); it is not a conftest plugin. Importing it
-skips the importing test module where ``qi`` has no wheel (anything but Linux x86_64 CPython
-3.8-3.12); where a wheel exists but ``qi`` is not installed it fails loudly, naming the install
-command, so that a CI run never skips these tests silently.
+Import it from tests (``from tests.support.naoqi_standin import ...``); the ``standin`` fixture is
+in tests/framework/robots/naoqi/conftest.py. Importing it skips the importing test module where
+``qi`` has no wheel (anything but Linux x86_64 CPython 3.8-3.12); where a wheel exists but ``qi``
+is not installed it fails loudly, naming the install command, so that a CI run never skips these
+tests silently.
 
 Tests never sleep for a fixed time to let something happen: they wait on events (bus messages,
 recorded calls, lines of a subprocess) with generous deadlines, so a loaded machine makes them
@@ -20,7 +21,6 @@ import re
 import select
 import signal
 import subprocess
-import sys
 import time
 from collections.abc import Awaitable, Callable, Coroutine, Iterator
 from dataclasses import dataclass, field
@@ -29,7 +29,7 @@ from typing import IO, Any, TypeVar
 import pytest
 
 from framework.robots.naoqi.bridge import QI_PLATFORMS, qi_supported_here
-from tests.support.paths import REPO_ROOT
+from tests.support.paths import HRI, REPO_ROOT
 
 os.environ.setdefault("QI_LOG_LEVEL", "error")
 if not qi_supported_here():
@@ -55,7 +55,6 @@ E = TypeVar("E", bound=Event)
 SPEED = 10.0
 #: Generous deadline (wall seconds) for one awaited condition on a loaded machine.
 DEADLINE_S = 30.0
-HRI = [sys.executable, "-m", "framework.cli.main"]
 SECRET = "Zq8-SECRET-pw"
 
 
@@ -203,11 +202,3 @@ def spawn_serve(*args: str, env: dict[str, str] | None = None) -> ServeProcess:
         raise AssertionError(f"hri robot serve did not start: {line!r} {err!r}")
     return ServeProcess(proc, f"naoqi+tcp://{m.group(1)}", line)
 
-
-def serve_fixture(*args: str) -> Iterator[ServeProcess]:
-    """The body of a fixture: a serve process, stopped (and checked for a clean stop) afterwards."""
-    serve = spawn_serve(*args)
-    try:
-        yield serve
-    finally:
-        serve.stop()

@@ -1,4 +1,5 @@
-"""Test doubles for planner tests: a scripted robot and a recording decision module.
+"""Test doubles for planner tests: a scripted robot, a recording decision module, and a script run
+on them in virtual time (:func:`run`).
 
 :class:`ScriptedRobot` is a :class:`~framework.interaction.robot.RobotBackend` that "speaks" for a fixed
 time per word (through the clock) and, after every question, publishes the next scripted
@@ -11,12 +12,16 @@ from __future__ import annotations
 
 import asyncio
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
+from framework.core.bus import EventBus
+from framework.core.clock import VirtualClock
 from framework.core.events import (
     EmotionSample,
     Event,
     GazeSample,
+    Message,
     QuestionDetected,
     RobotSpeechFinished,
     RobotSpeechStarted,
@@ -25,9 +30,12 @@ from framework.core.events import (
     SpeechStarted,
 )
 from framework.decision.module import Decision, DecisionContext, DecisionModule, Feedback
+from framework.dsl.loader import load_script
 from framework.interaction.action import ACTIONS, Action, ActionContext, register_action
 from framework.interaction.expressive_state import ADAPTIVE_ACTIONS, ExpressiveState
 from framework.interaction.robot import RobotBackend
+from framework.runtime.operator import OperatorHooks
+from framework.runtime.planner import Planner, TalkResult
 
 TimedEvents = list[tuple[float, Event]]
 SECONDS_PER_WORD = 0.25
@@ -161,3 +169,61 @@ class RecordingDecision(DecisionModule):
 
     async def feedback(self, feedback: Feedback) -> None:
         self.feedbacks.append(feedback)
+
+
+# --------------------------------------------------------------------------- running a script
+def run(script_path: Path | str, robot: ScriptedRobot | None = None, *,
+        decision: DecisionModule | None = None, events: Sequence[tuple[float, Event]] = (),
+        variables: dict[str, Any] | None = None, stop_at: float | None = None,
+        operator: OperatorHooks | None = None) -> tuple[TalkResult, ScriptedRobot, list[Message]]:
+    """Run a script on the scripted robot in virtual time; ``events`` are published at their times."""
+    ensure_builtin_actions()
+    script = load_script(script_path)
+    robot = robot or ScriptedRobot()
+    clock = VirtualClock()
+
+    async def main() -> tuple[TalkResult, list[Message]]:
+        bus = EventBus(clock)
+        await bus.start()
+        await robot.setup(bus, clock)
+        log = bus.subscribe("#", maxsize=100_000)
+        planner = Planner(script, bus=bus, clock=clock, robot=robot, decision=decision, variables=variables,
+                          judge=happier_is_good, operator=operator)
+
+        async def extra() -> None:
+            for t, ev in sorted(events, key=lambda x: x[0]):
+                await clock.sleep(t - clock.now())
+                await bus.publish(ev)
+
+        async def stopper() -> None:
+            assert stop_at is not None
+            await clock.sleep(stop_at)
+            planner.stop()
+
+        side = [asyncio.get_running_loop().create_task(extra())]
+        if stop_at is not None:
+            side.append(asyncio.get_running_loop().create_task(stopper()))
+        result = await planner.run()
+        for t in side:
+            t.cancel()
+        await robot.shutdown()
+        await bus.stop()
+        msgs = []
+        while (m := log.get_nowait()) is not None:
+            msgs.append(m)
+        return result, msgs
+
+    result, msgs = clock.run(main())
+    return result, robot, msgs
+
+
+def write(tmp_path: Path, body: str, name: str = "s.yaml") -> Path:
+    """A script file of ``body`` (its steps and the rest) in ``tmp_path``."""
+    f = tmp_path / name
+    f.write_text('version: "1"\nname: test\n' + body)
+    return f
+
+
+def said(robot: ScriptedRobot) -> list[str]:
+    """What the robot said, in order."""
+    return [text for _, text, _ in robot.said]

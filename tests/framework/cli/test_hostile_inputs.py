@@ -15,9 +15,9 @@ import pytest
 
 from framework.core.errors import DatasetError, ValidationError
 from simulator.behaviour.persona import PERSONA_DIR, load_persona_file
-from tests.support.paths import REPO_ROOT
+from tests.support.paths import INTERVIEW, REPO_ROOT
 
-SCRIPT = str(REPO_ROOT / "activity_scripts" / "job_interview.yaml")
+SCRIPT = str(INTERVIEW)
 MEMORY_LIMIT = 1536 * 1024 * 1024  # the probes used > 3 GB before the fix
 
 

@@ -12,9 +12,9 @@ from pathlib import Path
 
 import pytest
 
-from tests.support.paths import REPO_ROOT
+from tests.support.paths import ACTIVITY_SCRIPTS, REPO_ROOT
 
-SCRIPTS = REPO_ROOT / "activity_scripts"
+SCRIPTS = ACTIVITY_SCRIPTS
 #: Modules that the commands that do not need them must not import (each costs 0.1-1 s).
 HEAVY = ("sklearn", "lightgbm", "lleaves", "matplotlib", "scipy", "durable", "aiomqtt", "cv2", "pandas",
          "rich")

@@ -15,9 +15,9 @@ from pathlib import Path
 
 import pytest
 
-from tests.support.paths import REPO_ROOT
+from tests.support.paths import INTERVIEW, REPO_ROOT
 
-SCRIPT = str(REPO_ROOT / "activity_scripts" / "job_interview.yaml")
+SCRIPT = str(INTERVIEW)
 
 
 def _stat(pid: int) -> tuple[str, int] | None:

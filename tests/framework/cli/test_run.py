@@ -31,9 +31,7 @@ from framework.core.events import (
 from framework.decision.module import DECISION_MODULES, Decision, DecisionContext, DecisionModule, Feedback
 from framework.interaction.expressive_state import ADAPTIVE_ACTIONS
 from framework.runtime.event_log import EventLogError, read_log
-from tests.support.paths import REPO_ROOT
-
-INTERVIEW = REPO_ROOT / "activity_scripts" / "job_interview.yaml"
+from tests.support.paths import INTERVIEW, REPO_ROOT
 
 
 def of(messages: list[Message], kind: type) -> list[Any]:

@@ -18,9 +18,7 @@ from framework.learning.training import train_model
 from framework.learning.user_models import save_model
 from framework.runtime.transcript import Transcript
 from tests.support.model_data import small_dataset
-from tests.support.paths import REPO_ROOT
-
-INTERVIEW = REPO_ROOT / "activity_scripts" / "job_interview.yaml"
+from tests.support.paths import INTERVIEW
 
 
 def _lines(path: Path) -> list[dict[str, Any]]:

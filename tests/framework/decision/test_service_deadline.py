@@ -2,7 +2,6 @@
 service's deadline, the other clients go on being served, one client's module is never called
 twice at once, and SIGTERM stops the service at once. The slow module is registered here."""
 
-# ruff: noqa: F811 - the broker fixture imported from test_mqtt is a parameter of a test
 from __future__ import annotations
 
 import asyncio
@@ -24,7 +23,6 @@ from framework.decision.remote import RemoteDecision
 from framework.decision.service import DecisionService, ServiceLimits
 from framework.interaction.expressive_state import ExpressiveState
 from framework.interaction.observation import RoundObservation
-from tests.framework.mqtt.test_mqtt import broker  # noqa: F401 - the shared fixture
 from tests.support.mosquitto import Broker
 from tests.support.paths import REPO_ROOT
 

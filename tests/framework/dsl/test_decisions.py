@@ -8,7 +8,7 @@ import pytest
 
 from framework.dsl.decisions import decisions_per_talk
 from framework.dsl.loader import load_script
-from tests.support.paths import REPO_ROOT
+from tests.support.paths import ACTIVITY_SCRIPTS, INTERVIEW
 
 
 def _script(tmp_path: Path, body: str) -> Path:
@@ -18,7 +18,7 @@ def _script(tmp_path: Path, body: str) -> Path:
 
 
 def test_the_shipped_scripts_are_counted() -> None:
-    counts = {name: decisions_per_talk(load_script(REPO_ROOT / "activity_scripts" / f"{name}.yaml"))
+    counts = {name: decisions_per_talk(load_script(ACTIVITY_SCRIPTS / f"{name}.yaml"))
               for name in ("job_interview", "quiz", "museum_guide")}
     assert counts["job_interview"] == 12
 
@@ -46,7 +46,7 @@ def test_variables_given_from_outside_change_the_count(tmp_path: Path) -> None:
 def test_live_decisions_know_how_many_are_left(tmp_path: Path) -> None:
     from framework.app.session import SessionConfig, run_session
 
-    result = run_session(SessionConfig(script=REPO_ROOT / "activity_scripts" / "job_interview.yaml",
+    result = run_session(SessionConfig(script=INTERVIEW,
                                        decision="random", transcript=False))
     left = [d.context.rounds_left for d in result.talks[0].decisions]
     assert left == list(range(12, 0, -1))

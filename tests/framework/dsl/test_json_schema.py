@@ -18,10 +18,10 @@ import yaml
 from framework.dsl.grammar import STEP_KINDS, STEP_LABEL
 from framework.dsl.json_schema import build_schema
 from framework.dsl.loader import validate_file
-from tests.support.paths import BROKEN_SCRIPTS, REPO_ROOT
+from tests.support.paths import ACTIVITY_SCRIPTS, BROKEN_SCRIPTS, REPO_ROOT
 from tests.support.schema_check import Yaml12Loader, load_yaml12, schema_errors
 
-SHIPPED = sorted((REPO_ROOT / "activity_scripts").glob("**/*.yaml"))
+SHIPPED = sorted(ACTIVITY_SCRIPTS.glob("**/*.yaml"))
 BROKEN = BROKEN_SCRIPTS
 
 

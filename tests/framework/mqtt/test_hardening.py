@@ -4,7 +4,6 @@ Every probe runs on loopback against a real Mosquitto (``tests/support/mosquitto
 and time; each test reproduces one finding of the issue and failed before its fix.
 """
 
-# ruff: noqa: F811 - the fixtures imported from test_mqtt are parameters of the tests
 from __future__ import annotations
 
 import asyncio
@@ -41,13 +40,12 @@ from framework.decision.service import DecisionService, ServiceLimits
 from framework.interaction.expressive_state import ExpressiveState
 from framework.interaction.observation import RoundObservation
 from framework.mqtt.transport import MqttTransport
-from tests.framework.mqtt.test_mqtt import broker, small_model, wait_until, wall  # noqa: F401 - shared fixtures and helpers
 from tests.support.mosquitto import Broker
-from tests.support.paths import FLOOD_SCRIPT, REPO_ROOT
+from tests.support.paths import FLOOD_SCRIPT, HRI, INTERVIEW, REPO_ROOT
+from tests.support.waiting import wait_until, wall
 
 pytestmark = [pytest.mark.mqtt, pytest.mark.timeout(180)]
 
-HRI = [sys.executable, "-m", "framework.cli.main"]
 CTX = DecisionContext(RoundObservation(), ExpressiveState())
 
 
@@ -351,7 +349,7 @@ def test_client_ids_are_unique_per_run_even_with_the_same_pid(monkeypatch: pytes
     from framework.app.session import SessionConfig, run_client_id
 
     monkeypatch.setattr(os, "getpid", lambda: 1)  # two containers, each PID 1
-    cfg = SessionConfig(script=REPO_ROOT / "activity_scripts" / "job_interview.yaml")
+    cfg = SessionConfig(script=INTERVIEW)
     ids = {run_client_id(cfg) for _ in range(50)} | {unique_id("robot") for _ in range(50)}
     assert len(ids) == 100 and all(segment_problem(i) is None for i in ids)
     assert (

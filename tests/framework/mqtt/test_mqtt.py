@@ -10,10 +10,8 @@ import io
 import json
 import signal
 import subprocess
-import sys
 import threading
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -46,41 +44,13 @@ from framework.decision.service import DecisionService, encode_feedback
 from framework.interaction.expressive_state import ExpressiveState
 from framework.interaction.observation import RoundObservation
 from framework.mqtt.transport import MqttTransport
-from tests.support.model_data import small_model_file
 from tests.support.mosquitto import Broker, free_port
-from tests.support.paths import REPO_ROOT
+from tests.support.paths import HRI, INTERVIEW, REPO_ROOT
+from tests.support.waiting import wait_until, wall
 
 pytestmark = [pytest.mark.mqtt, pytest.mark.timeout(120)]
 
-SCRIPT = REPO_ROOT / "activity_scripts" / "job_interview.yaml"
-HRI = [sys.executable, "-m", "framework.cli.main"]
 CTX = DecisionContext(RoundObservation(), ExpressiveState())
-
-
-@pytest.fixture
-def broker(tmp_path: Path) -> Iterator[Broker]:
-    b = Broker(tmp_path / "broker")
-    b.start()
-    yield b
-    b.stop()
-
-
-@pytest.fixture(scope="module")
-def small_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A small real LightGBM user model trained on 40 simulated interviews (a few seconds)."""
-    return small_model_file(tmp_path_factory.mktemp("model"))
-
-
-def wall(coro: Any) -> Any:
-    return WallClock().run(coro)
-
-
-async def wait_until(cond: Any, timeout: float = 10.0) -> None:
-    end = time.monotonic() + timeout
-    while not cond():
-        if time.monotonic() > end:
-            raise AssertionError("condition not met in time")
-        await asyncio.sleep(0.01)
 
 
 # --------------------------------------------------------------------------- counting module
@@ -451,7 +421,7 @@ def test_interview_across_two_processes_survives_a_broker_restart(
         [
             *HRI,
             "run",
-            str(SCRIPT),
+            str(INTERVIEW),
             "--broker",
             broker.url,
             "--decision",
@@ -508,7 +478,7 @@ def test_fallback_when_the_service_stops_mid_interview(broker: Broker, tmp_path:
     killer = threading.Thread(target=stopper, daemon=True)
     killer.start()
     cfg = SessionConfig(
-        script=SCRIPT,
+        script=INTERVIEW,
         seed=1,
         speed=40,
         decision="remote",

@@ -5,7 +5,6 @@ from __future__ import annotations
 import asyncio
 import json
 import subprocess
-import sys
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -41,9 +40,8 @@ from framework.perception.interfaces import (
 )
 from framework.perception.pipeline import PerceptionPipeline
 from framework.perception.sample_video import Shot, frame_of, write_video
-from tests.support.paths import REPO_ROOT
-
-HRI = [sys.executable, "-m", "framework.cli.main"]
+from tests.support.mosquitto import Broker
+from tests.support.paths import HRI, REPO_ROOT
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -291,43 +289,36 @@ def test_hri_perceive_command(videos: dict[str, Path]) -> None:
 
 
 @pytest.mark.mqtt
-def test_perception_events_over_mqtt(videos: dict[str, Path], tmp_path: Path) -> None:
+def test_perception_events_over_mqtt(videos: dict[str, Path], broker: Broker) -> None:
     from framework.mqtt.transport import MqttTransport
-    from tests.support.mosquitto import Broker
 
-    broker = Broker(tmp_path / "broker")
-    broker.start()
-    try:
+    async def main() -> list[Event]:
+        bus = EventBus(WallClock(), MqttTransport(broker.url))
+        await bus.start()
+        sub = bus.subscribe("perception/camera/#", maxsize=10_000)
+        await asyncio.sleep(0.2)
+        proc = await asyncio.create_subprocess_exec(
+            *HRI,
+            "perceive",
+            "--video",
+            str(videos["left"]),
+            "--broker",
+            broker.url,
+            "-q",
+            "--follow",
+            cwd=str(REPO_ROOT),
+            stdout=asyncio.subprocess.PIPE,
+            stderr=asyncio.subprocess.PIPE,
+        )
+        out, err = await proc.communicate()
+        assert proc.returncode == 0, err.decode()
+        assert "on mqtt://127.0.0.1" in out.decode()
+        await asyncio.sleep(0.3)
+        got = [m.event for m in iter(sub.get_nowait, None)]
+        await bus.stop()
+        return got
 
-        async def main() -> list[Event]:
-            bus = EventBus(WallClock(), MqttTransport(broker.url))
-            await bus.start()
-            sub = bus.subscribe("perception/camera/#", maxsize=10_000)
-            await asyncio.sleep(0.2)
-            proc = await asyncio.create_subprocess_exec(
-                *HRI,
-                "perceive",
-                "--video",
-                str(videos["left"]),
-                "--broker",
-                broker.url,
-                "-q",
-                "--follow",
-                cwd=str(REPO_ROOT),
-                stdout=asyncio.subprocess.PIPE,
-                stderr=asyncio.subprocess.PIPE,
-            )
-            out, err = await proc.communicate()
-            assert proc.returncode == 0, err.decode()
-            assert "on mqtt://127.0.0.1" in out.decode()
-            await asyncio.sleep(0.3)
-            got = [m.event for m in iter(sub.get_nowait, None)]
-            await bus.stop()
-            return got
-
-        got = WallClock().run(main())
-    finally:
-        broker.stop()
+    got = WallClock().run(main())
     kinds = [type(e).__name__ for e in got]
     assert kinds[0] == "FaceFound" and kinds[-1] == "FaceLost"
     assert kinds.count("FacePosition") == kinds.count("GazeSample") >= 5

@@ -18,8 +18,7 @@ from framework.core.events import (
     StepStarted,
 )
 from framework.runtime.operator import Intervention, OperatorVerdict, Proposal, Verdict
-from tests.framework.runtime.test_planner import run, said, write
-from tests.support.planner_doubles import RecordingDecision, ScriptedRobot, answer
+from tests.support.planner_doubles import RecordingDecision, ScriptedRobot, answer, run, said, write
 
 
 class Wizard:

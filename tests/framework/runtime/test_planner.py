@@ -3,16 +3,11 @@ decisions and feedback, sub-activities and includes, failures and cancellation."
 
 from __future__ import annotations
 
-import asyncio
 import json
-from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
 import pytest
 
-from framework.core.bus import EventBus
-from framework.core.clock import VirtualClock
 from framework.core.events import (
     DecisionMade,
     EmotionSample,
@@ -26,77 +21,22 @@ from framework.core.events import (
     RoundStarted,
     SpeechEnded,
 )
-from framework.decision.module import DecisionModule
-from framework.dsl.loader import load_script
 from framework.interaction.observation import observe_round
 from framework.interaction.reward import PAPER_REWARD
-from framework.runtime.operator import OperatorHooks
-from framework.runtime.planner import Planner, TalkResult
+from framework.runtime.planner import TalkResult
 from tests.support.paths import ACTIVITY_SCRIPTS
 from tests.support.planner_doubles import (
     RecordingDecision,
     ScriptedRobot,
     answer,
     ensure_builtin_actions,
-    happier_is_good,
+    run,
+    said,
+    write,
 )
 
 ensure_builtin_actions()
 SCRIPTS = ACTIVITY_SCRIPTS
-
-
-def run(script_path: Path | str, robot: ScriptedRobot | None = None, *,
-        decision: DecisionModule | None = None, events: Sequence[tuple[float, Event]] = (),
-        variables: dict[str, Any] | None = None, stop_at: float | None = None,
-        operator: OperatorHooks | None = None) -> tuple[TalkResult, ScriptedRobot, list[Message]]:
-    """Run a script on the scripted robot in virtual time; ``events`` are published at their times."""
-    script = load_script(script_path)
-    robot = robot or ScriptedRobot()
-    clock = VirtualClock()
-
-    async def main() -> tuple[TalkResult, list[Message]]:
-        bus = EventBus(clock)
-        await bus.start()
-        await robot.setup(bus, clock)
-        log = bus.subscribe("#", maxsize=100_000)
-        planner = Planner(script, bus=bus, clock=clock, robot=robot, decision=decision, variables=variables,
-                          judge=happier_is_good, operator=operator)
-
-        async def extra() -> None:
-            for t, ev in sorted(events, key=lambda x: x[0]):
-                await clock.sleep(t - clock.now())
-                await bus.publish(ev)
-
-        async def stopper() -> None:
-            assert stop_at is not None
-            await clock.sleep(stop_at)
-            planner.stop()
-
-        side = [asyncio.get_running_loop().create_task(extra())]
-        if stop_at is not None:
-            side.append(asyncio.get_running_loop().create_task(stopper()))
-        result = await planner.run()
-        for t in side:
-            t.cancel()
-        await robot.shutdown()
-        await bus.stop()
-        msgs = []
-        while (m := log.get_nowait()) is not None:
-            msgs.append(m)
-        return result, msgs
-
-    result, msgs = clock.run(main())
-    return result, robot, msgs
-
-
-def write(tmp_path: Path, body: str, name: str = "s.yaml") -> Path:
-    f = tmp_path / name
-    f.write_text('version: "1"\nname: test\n' + body)
-    return f
-
-
-def said(robot: ScriptedRobot) -> list[str]:
-    return [text for _, text, _ in robot.said]
 
 
 def test_ask_records_a_round_from_question_end_to_silence(tmp_path: Path) -> None:

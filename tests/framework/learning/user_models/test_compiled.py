@@ -17,10 +17,9 @@ from framework.learning.user_models import UserModel, save_model
 from framework.learning.user_models import compiled as compiled_mod
 from framework.learning.user_models.compiled import CompiledLightGBM, CompileOptions, lightgbm_softmax
 from tests.support.model_data import small_dataset
-from tests.support.paths import REPO_ROOT
+from tests.support.paths import INTERVIEW
 
 pytest.importorskip("lleaves")
-INTERVIEW = REPO_ROOT / "activity_scripts" / "job_interview.yaml"
 
 
 @pytest.fixture(scope="module")

@@ -27,7 +27,7 @@ from tests.support.model_attacks import (
     run_isolated,
     write_model_file,
 )
-from tests.support.paths import REPO_ROOT
+from tests.support.paths import INTERVIEW
 
 rng = np.random.default_rng(0)
 X = rng.random((300, 38))
@@ -112,7 +112,7 @@ def _one_line(stderr: str, path: Path) -> str:
 def test_variant_is_refused_everywhere_in_a_subprocess(name: str, model_file: Path, model_text: str,
                                                        tmp_path: Path) -> None:
     path = _variant_file(model_file, LGBM_VARIANTS[name][1](model_text), tmp_path, name)
-    script = REPO_ROOT / "activity_scripts" / "job_interview.yaml"
+    script = INTERVIEW
     out: dict[str, Any] = run_isolated(_CHILD, str(path), str(script), timeout=120)
     assert out["load"] is not None and out["load"].startswith(f"{path}: "), out
     assert "\n" not in out["load"]

@@ -5,7 +5,6 @@ The expected calls are the table of docs/pepper.md ("What each action does on th
 from __future__ import annotations
 
 import asyncio
-from collections.abc import Iterator
 from typing import Any
 
 import pytest
@@ -20,14 +19,7 @@ from framework.core.events import (
 from framework.interaction.expressive_state import ADAPTIVE_ACTIONS
 from framework.robots.naoqi.config import NaoqiConfig
 from simulator.standin import StandInRobot
-from tests.support.naoqi_standin import Env, running_standin, wait_for_call, with_robot
-
-
-@pytest.fixture
-def standin() -> Iterator[StandInRobot]:
-    with running_standin() as robot:
-        yield robot
-
+from tests.support.naoqi_standin import Env, wait_for_call, with_robot
 
 #: Calls that are not the rendering of an action (perception polling, announcements).
 NOISE = {("ALMemory", "getData"), ("ALMemory", "raiseEvent"), ("ALMemory", "subscriber")}

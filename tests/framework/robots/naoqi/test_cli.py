@@ -15,9 +15,9 @@ from framework.cli.main import main
 from framework.core.errors import ConfigError
 from framework.robots.naoqi import bridge
 from framework.robots.naoqi.errors import QiUnavailable
-from tests.support.paths import REPO_ROOT
+from tests.support.paths import ACTIVITY_SCRIPTS
 
-SCRIPT = str(REPO_ROOT / "activity_scripts" / "quiz.yaml")
+SCRIPT = str(ACTIVITY_SCRIPTS / "quiz.yaml")
 SECRET = "Zq8-SECRET-pw"
 
 

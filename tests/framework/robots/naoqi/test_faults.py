@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import asyncio
 import time
-from collections.abc import Iterator
 
 import pytest
 
@@ -32,16 +31,9 @@ from tests.support.naoqi_standin import (
     connect,
     robot_url,
     run,
-    running_standin,
     wait_for_call,
     with_robot,
 )
-
-
-@pytest.fixture
-def standin() -> Iterator[StandInRobot]:
-    with running_standin() as robot:
-        yield robot
 
 
 async def _setup(url: str, config: NaoqiConfig | None = None) -> NaoqiRobot:

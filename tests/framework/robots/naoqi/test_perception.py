@@ -4,9 +4,6 @@
 from __future__ import annotations
 
 import asyncio
-from collections.abc import Iterator
-
-import pytest
 
 from framework.core.events import (
     EmotionSample,
@@ -22,13 +19,6 @@ from framework.robots.naoqi.config import NaoqiConfig
 from simulator.standin import ScriptedPersonDriver, StandInRobot
 from simulator.standin.person import PERSON_ID
 from tests.support.naoqi_standin import Env, running_standin, wait_for_call, with_robot
-
-
-@pytest.fixture
-def standin() -> Iterator[StandInRobot]:
-    with running_standin() as robot:
-        yield robot
-
 
 ANSWER = [
     (0.1, SpeechStarted()),

@@ -33,19 +33,15 @@ from framework.core.events import (
 )
 from framework.runtime.event_log import read_log
 from simulator.standin import SimulatedPersonDriver
-from tests.support.model_data import small_model_file
 from tests.support.mosquitto import free_port
 from tests.support.naoqi_standin import (
     DEADLINE_S,
-    HRI,
     SECRET,
     robot_url,
     running_standin,
     spawn_serve,
 )
-from tests.support.paths import REPO_ROOT
-
-INTERVIEW = REPO_ROOT / "activity_scripts" / "job_interview.yaml"
+from tests.support.paths import HRI, INTERVIEW, REPO_ROOT
 
 SCRIPT = """\
 version: "1"
@@ -80,12 +76,6 @@ def script(tmp_path: Path) -> Path:
     path = tmp_path / "four.yaml"
     path.write_text(SCRIPT)
     return path
-
-
-@pytest.fixture(scope="module")
-def small_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A small real LightGBM user model (the MPC's, a few seconds to train)."""
-    return small_model_file(tmp_path_factory.mktemp("model"))
 
 
 def _log(path: Path) -> list[dict[str, Any]]:

@@ -15,8 +15,6 @@ import sys
 from pathlib import Path
 from typing import Any
 
-import pytest
-
 from framework.app.session import SessionConfig
 from framework.core.events import (
     ActionExecuted,
@@ -29,19 +27,15 @@ from framework.core.events import (
 )
 from framework.runtime.console.config import ConsoleConfig
 from framework.runtime.event_log import read_log
-from tests.support.console_kit import (  # noqa: F401 - chromium and scoring are fixtures
+from tests.support.console_kit import (
     DEADLINE_S,
-    INTERVIEW,
     SessionThread,
-    chromium,
     needs_chromium,
     open_page,
-    recorded_run,
-    scoring,
     screenshot,
     wait_js,
 )
-from tests.support.paths import REPO_ROOT
+from tests.support.paths import INTERVIEW, REPO_ROOT
 
 pytestmark = needs_chromium
 #: Fast enough to finish an interview (741 s of clock time) in seconds, slow enough that the
@@ -54,7 +48,7 @@ def history(page: Any) -> int:
 
 
 def test_an_operator_takes_over_a_live_interview_from_the_page(
-        chromium: Any, tmp_path: Path, scoring: str) -> None:  # noqa: F811 - fixtures
+        chromium: Any, tmp_path: Path, scoring: str) -> None:
     from playwright.sync_api import expect
 
     log = tmp_path / "run.jsonl"
@@ -156,12 +150,7 @@ class Served:
                 self.proc.kill()
 
 
-@pytest.fixture(scope="module")
-def two_talks(tmp_path_factory: pytest.TempPathFactory, scoring: str) -> Path:  # noqa: F811
-    return recorded_run(tmp_path_factory.mktemp("replay") / "two-talks.jsonl", talks=2)
-
-
-def test_off_loopback_the_page_needs_the_token(chromium: Any,  # noqa: F811 - the fixture
+def test_off_loopback_the_page_needs_the_token(chromium: Any,
                                                two_talks: Path) -> None:
     from playwright.sync_api import expect
 
@@ -187,7 +176,7 @@ def test_off_loopback_the_page_needs_the_token(chromium: Any,  # noqa: F811 - th
         assert served.stop() == 0
 
 
-def test_a_recorded_run_replayed_with_the_time_slider(chromium: Any, two_talks: Path) -> None:  # noqa: F811
+def test_a_recorded_run_replayed_with_the_time_slider(chromium: Any, two_talks: Path) -> None:
     from playwright.sync_api import expect
 
     messages = read_log(two_talks)

@@ -56,16 +56,13 @@ from framework.runtime.console.script_tree import StepMatcher, flat_tree, script
 from framework.runtime.console.state import ConsoleState
 from framework.runtime.event_log import read_log
 from framework.runtime.transcript import Transcript
-from tests.support.console_kit import (  # noqa: F401 - scoring is a fixture
+from tests.support.console_kit import (
     DEADLINE_S,
-    INTERVIEW,
     SessionThread,
     WsClient,
-    recorded_run,
     run,
-    scoring,
 )
-from tests.support.paths import REPO_ROOT
+from tests.support.paths import ACTIVITY_SCRIPTS, INTERVIEW
 
 
 def msg(event: Event, t: float = 0.0) -> Message:
@@ -73,10 +70,9 @@ def msg(event: Event, t: float = 0.0) -> Message:
 
 
 @pytest.fixture(scope="module")
-def interview(tmp_path_factory: pytest.TempPathFactory,
-              scoring: str) -> list[Message]:  # noqa: F811 - the fixture
+def interview(two_talks: Path) -> list[Message]:
     """Two talks of the job interview with a module that scores every candidate and adapts."""
-    return read_log(recorded_run(tmp_path_factory.mktemp("console") / "two-talks.jsonl", talks=2))
+    return read_log(two_talks)
 
 
 @pytest.fixture(scope="module")
@@ -214,7 +210,7 @@ def test_the_job_interview_tree() -> None:
     assert [n["kind"] for n in loop["children"]] == ["decide", "ask"]
     assert [g["label"] for g in loop["children"][1]["children"]] == ["on_timeout"]
     assert len({n["id"] for n in nodes(tree)}) == len(nodes(tree))
-    for path in sorted((REPO_ROOT / "activity_scripts").glob("*.yaml")):  # every shipped script
+    for path in sorted(ACTIVITY_SCRIPTS.glob("*.yaml")):  # every shipped script
         try:
             script = load_script(path)
         except Exception:  # noqa: BLE001 - fragments meant to be included do not load alone

@@ -24,7 +24,7 @@ from framework.runtime.console.replay import ReplayLog
 from framework.runtime.console.server import ConsoleServer
 from framework.runtime.event_log import read_log
 from framework.runtime.operator import Proposal
-from tests.support.console_kit import WsClient, recorded_run, run, scoring  # noqa: F401 - scoring is a fixture
+from tests.support.console_kit import WsClient, recorded_run, run
 
 LOOK_AT = ActionSpec("look_at", "turn the head", {
     "type": "object", "properties": {"yaw": {"type": "number", "minimum": -2.1, "maximum": 2.1}},
@@ -36,8 +36,7 @@ TOKEN = "s3cret-token-0123456789"
 
 
 @pytest.fixture(scope="module")
-def interview(tmp_path_factory: pytest.TempPathFactory,
-              scoring: str) -> list[Message]:  # noqa: F811 - the fixture
+def interview(tmp_path_factory: pytest.TempPathFactory, scoring: str) -> list[Message]:
     return read_log(recorded_run(tmp_path_factory.mktemp("server") / "interview.jsonl"))
 
 
