@@ -10,5 +10,17 @@ from actions import adaptive, gaze, gestures, speech, timing
 from actions.adaptive import ADAPTIVE_ACTION_CLASSES, AdaptiveAction
 from framework.interaction.action import ACTIONS, Action, ActionContext, get_action, register_action
 
-__all__ = ["ACTIONS", "ADAPTIVE_ACTION_CLASSES", "Action", "ActionContext", "AdaptiveAction",
-           "adaptive", "gaze", "gestures", "get_action", "register_action", "speech", "timing"]
+__all__ = [
+    "ACTIONS",
+    "ADAPTIVE_ACTION_CLASSES",
+    "Action",
+    "ActionContext",
+    "AdaptiveAction",
+    "adaptive",
+    "gaze",
+    "gestures",
+    "get_action",
+    "register_action",
+    "speech",
+    "timing",
+]

@@ -39,8 +39,7 @@ class AdaptiveAction(Action):
     """Base of the generated adaptive actions: no parameters, ``adaptive = True``."""
 
     adaptive: ClassVar[bool] = True
-    parameters: ClassVar[dict[str, Any]] = {"type": "object", "properties": {},
-                                            "additionalProperties": False}
+    parameters: ClassVar[dict[str, Any]] = {"type": "object", "properties": {}, "additionalProperties": False}
 
     async def execute(self, ctx: ActionContext, params: dict[str, Any]) -> Any:
         """Apply this action to the robot's expressive state; returns the new state."""
@@ -54,9 +53,16 @@ def _class_name(action: str) -> str:
 #: The generated classes by action name (also available as module attributes).
 ADAPTIVE_ACTION_CLASSES: dict[str, type[AdaptiveAction]] = {}
 for _name in ADAPTIVE_ACTIONS:
-    _cls = type(_class_name(_name), (AdaptiveAction,),
-                {"name": _name, "description": DESCRIPTIONS[_name], "__module__": __name__,
-                 "__doc__": DESCRIPTIONS[_name]})
+    _cls = type(
+        _class_name(_name),
+        (AdaptiveAction,),
+        {
+            "name": _name,
+            "description": DESCRIPTIONS[_name],
+            "__module__": __name__,
+            "__doc__": DESCRIPTIONS[_name],
+        },
+    )
     ADAPTIVE_ACTION_CLASSES[_name] = register_action(_cls)
     globals()[_cls.__name__] = _cls
 del _name, _cls

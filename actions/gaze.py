@@ -21,9 +21,12 @@ class GazeStrategy(Action):
     description: ClassVar[str] = "Set the robot's gaze strategy: human, stare or random."
     parameters: ClassVar[dict[str, Any]] = {
         "type": "object",
-        "properties": {"strategy": {"enum": list(GAZE_STRATEGIES),
-                                    "description": "human-like contact and aversion, constant "
-                                                   "stare, or random"}},
+        "properties": {
+            "strategy": {
+                "enum": list(GAZE_STRATEGIES),
+                "description": "human-like contact and aversion, constant stare, or random",
+            }
+        },
         "required": ["strategy"],
         "additionalProperties": False,
     }
@@ -42,10 +45,20 @@ class LookAt(Action):
     description: ClassVar[str] = "Turn the robot's head to yaw/pitch (radians; 0, 0 is straight ahead)."
     parameters: ClassVar[dict[str, Any]] = {
         "type": "object",
-        "properties": {"yaw": {"type": "number", "minimum": -2.1, "maximum": 2.1,
-                               "description": "left(+)/right(-) in radians"},
-                       "pitch": {"type": "number", "minimum": -0.71, "maximum": 0.64,
-                                 "description": "down(+)/up(-) in radians"}},
+        "properties": {
+            "yaw": {
+                "type": "number",
+                "minimum": -2.1,
+                "maximum": 2.1,
+                "description": "left(+)/right(-) in radians",
+            },
+            "pitch": {
+                "type": "number",
+                "minimum": -0.71,
+                "maximum": 0.64,
+                "description": "down(+)/up(-) in radians",
+            },
+        },
         "additionalProperties": False,
     }
 

@@ -12,8 +12,13 @@ from framework.interaction.action import Action, ActionContext, register_action
 
 _GESTURE_PARAMS: dict[str, Any] = {
     "type": "object",
-    "properties": {"name": {"type": "string", "minLength": 1,
-                            "description": "gesture / animation name, e.g. wave, nod, explain"}},
+    "properties": {
+        "name": {
+            "type": "string",
+            "minLength": 1,
+            "description": "gesture / animation name, e.g. wave, nod, explain",
+        }
+    },
     "required": ["name"],
     "additionalProperties": False,
 }

@@ -15,8 +15,9 @@ from framework.interaction.action import Action, ActionContext, register_action
 
 _TEXT_PARAMS: dict[str, Any] = {
     "type": "object",
-    "properties": {"text": {"type": "string", "minLength": 1,
-                            "description": "what the robot says (may use {variables})"}},
+    "properties": {
+        "text": {"type": "string", "minLength": 1, "description": "what the robot says (may use {variables})"}
+    },
     "required": ["text"],
     "additionalProperties": False,
 }

@@ -18,8 +18,9 @@ class Wait(Action):
     description: ClassVar[str] = "Pause for a number of seconds."
     parameters: ClassVar[dict[str, Any]] = {
         "type": "object",
-        "properties": {"seconds": {"type": "number", "minimum": 0,
-                                   "description": "how long to wait, in seconds"}},
+        "properties": {
+            "seconds": {"type": "number", "minimum": 0, "description": "how long to wait, in seconds"}
+        },
         "required": ["seconds"],
         "additionalProperties": False,
     }

@@ -39,8 +39,16 @@ from typing import Any
 ROOT = Path(__file__).resolve().parent.parent
 INTERVIEW = ROOT / "activity_scripts" / "job_interview.yaml"
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
-CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--no-first-run", "--disable-dev-shm-usage",
-                 "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--no-first-run",
+    "--disable-dev-shm-usage",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
 OVERHEAD_TARGET_X = 3.0
 HOST_CPU_TARGET_X = 2.0
 LATENCY_TARGET_MS = 100.0
@@ -105,15 +113,24 @@ def interview_wall_s(browser: Any | None, log_dir: Path, i: int) -> tuple[float,
     from framework.runtime.console.config import ConsoleConfig
 
     console = ConsoleConfig(port=0, wait_for_viewer=True) if browser is not None else None
-    run = _Run(SessionConfig(script=INTERVIEW, seed=i, decision="random", transcript=False,
-                             log=log_dir / f"run{i}.jsonl", operator_console=console))
+    run = _Run(
+        SessionConfig(
+            script=INTERVIEW,
+            seed=i,
+            decision="random",
+            transcript=False,
+            log=log_dir / f"run{i}.jsonl",
+            operator_console=console,
+        )
+    )
     wall = run.wall
     if browser is not None:
         page = _page(browser, run.console.url)
         run.thread.join(120)
         wall = run.wall - run.console.waited_s
-        page.wait_for_function("() => window.__console.control && window.__console.control.ended",
-                               timeout=DEADLINE_MS)
+        page.wait_for_function(
+            "() => window.__console.control && window.__console.control.ended", timeout=DEADLINE_MS
+        )
         page.close()
     run.thread.join(120)
     if run.result is None or not run.result.ok:
@@ -127,8 +144,15 @@ def latency(browser: Any, probes: int) -> dict[str, float]:
     from framework.core.events import LogMessage
     from framework.runtime.console.config import ConsoleConfig
 
-    cfg = SessionConfig(script=INTERVIEW, seed=0, decision="random", transcript=False, realtime=True,
-                        speed=10.0, operator_console=ConsoleConfig(port=0, wait_for_viewer=True))
+    cfg = SessionConfig(
+        script=INTERVIEW,
+        seed=0,
+        decision="random",
+        transcript=False,
+        realtime=True,
+        speed=10.0,
+        operator_console=ConsoleConfig(port=0, wait_for_viewer=True),
+    )
     run = _Run(cfg)
     console = run.console
     page = _page(browser, console.url)
@@ -142,8 +166,9 @@ def latency(browser: Any, probes: int) -> dict[str, float]:
             await asyncio.sleep(0.05)
 
     asyncio.run_coroutine_threadsafe(probe(), console.loop).result(120)
-    page.wait_for_function(f"() => Object.values(window.__probes).filter((p) => p.frame).length >= {probes}",
-                           timeout=DEADLINE_MS)
+    page.wait_for_function(
+        f"() => Object.values(window.__probes).filter((p) => p.frame).length >= {probes}", timeout=DEADLINE_MS
+    )
     seen: dict[str, dict[str, float]] = page.evaluate("() => window.__probes")
     dropped = sum(c["dropped"] for c in console.stats()["clients"].values())
     console.loop.call_soon_threadsafe(run.session._on_signal)  # Ctrl-C: the run stops cleanly
@@ -155,16 +180,18 @@ def latency(browser: Any, probes: int) -> dict[str, float]:
     def q(xs: list[float], p: float) -> float:
         return xs[min(len(xs) - 1, int(round(p * (len(xs) - 1))))]
 
-    return {"console_event_to_page_ms_p50": round(q(dom, 0.5), 2),
-            "console_event_to_page_ms_p95": round(q(dom, 0.95), 2),
-            "console_event_to_page_ms_p95_target": LATENCY_TARGET_MS,
-            "console_event_to_page_ms_p95_target_met": float(q(dom, 0.95) <= LATENCY_TARGET_MS),
-            "console_event_to_page_ms_max": round(dom[-1], 2),
-            "console_event_to_frame_ms_p95": round(q(frame, 0.95), 2),
-            "console_latency_probes": float(probes),
-            "console_frames_dropped": float(dropped),
-            "console_frames_dropped_target": 0.0,
-            "console_frames_dropped_target_met": float(dropped == 0)}
+    return {
+        "console_event_to_page_ms_p50": round(q(dom, 0.5), 2),
+        "console_event_to_page_ms_p95": round(q(dom, 0.95), 2),
+        "console_event_to_page_ms_p95_target": LATENCY_TARGET_MS,
+        "console_event_to_page_ms_p95_target_met": float(q(dom, 0.95) <= LATENCY_TARGET_MS),
+        "console_event_to_page_ms_max": round(dom[-1], 2),
+        "console_event_to_frame_ms_p95": round(q(frame, 0.95), 2),
+        "console_latency_probes": float(probes),
+        "console_frames_dropped": float(dropped),
+        "console_frames_dropped_target": 0.0,
+        "console_frames_dropped_target_met": float(dropped == 0),
+    }
 
 
 def run(quick: bool = False) -> dict[str, float]:
@@ -187,14 +214,18 @@ def run(quick: bool = False) -> dict[str, float]:
                 with_console.append(interview_wall_s(browser, Path(tmp), i))
             base, wall = (statistics.median(w for w, _ in runs_) for runs_ in (without, with_console))
             cpu_x = statistics.median(c for _, c in with_console) / statistics.median(c for _, c in without)
-            out.update({"console_interview_wall_s": round(wall, 4),
-                        "console_interview_wall_s_without": round(base, 4),
-                        "console_interview_overhead_x": round(wall / base, 3),
-                        "console_interview_overhead_x_target": OVERHEAD_TARGET_X,
-                        "console_interview_overhead_x_target_met": float(wall / base <= OVERHEAD_TARGET_X),
-                        "console_interview_host_cpu_x": round(cpu_x, 3),
-                        "console_interview_host_cpu_x_target": HOST_CPU_TARGET_X,
-                        "console_interview_host_cpu_x_target_met": float(cpu_x <= HOST_CPU_TARGET_X)})
+            out.update(
+                {
+                    "console_interview_wall_s": round(wall, 4),
+                    "console_interview_wall_s_without": round(base, 4),
+                    "console_interview_overhead_x": round(wall / base, 3),
+                    "console_interview_overhead_x_target": OVERHEAD_TARGET_X,
+                    "console_interview_overhead_x_target_met": float(wall / base <= OVERHEAD_TARGET_X),
+                    "console_interview_host_cpu_x": round(cpu_x, 3),
+                    "console_interview_host_cpu_x_target": HOST_CPU_TARGET_X,
+                    "console_interview_host_cpu_x_target_met": float(cpu_x <= HOST_CPU_TARGET_X),
+                }
+            )
             out.update(latency(browser, 60 if quick else 200))
         finally:
             browser.close()

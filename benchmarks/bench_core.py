@@ -35,6 +35,7 @@ def bus_events_per_s(n: int) -> float:
         def make(i: int):  # noqa: ANN202
             def handler(m: Message) -> None:
                 counts[i] += 1
+
             return handler
 
         for i in range(3):
@@ -62,8 +63,9 @@ def interview_wall_s(runs: int) -> float:
     times = []
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(runs + 1):
-            cfg = SessionConfig(script=INTERVIEW, seed=i, decision="random", transcript=False,
-                                log=Path(tmp) / f"run{i}.jsonl")
+            cfg = SessionConfig(
+                script=INTERVIEW, seed=i, decision="random", transcript=False, log=Path(tmp) / f"run{i}.jsonl"
+            )
             t0 = time.perf_counter()
             result = run_session(cfg)
             elapsed = time.perf_counter() - t0

@@ -59,8 +59,11 @@ from framework.learning.user_models import UserModel, load_model
 from framework.learning.user_models.compiled import CompiledLightGBM
 
 MODELS = ("random", "one_rule", "dt", "knn", "lgbm", "rf", "adaboost")
-QUICK_PARAMS: dict[str, dict[str, Any]] = {"rf": {"n_estimators": 50}, "adaboost": {"n_estimators": 100},
-                                           "lgbm": {"n_estimators": 100}}
+QUICK_PARAMS: dict[str, dict[str, Any]] = {
+    "rf": {"n_estimators": 50},
+    "adaboost": {"n_estimators": 100},
+    "lgbm": {"n_estimators": 100},
+}
 #: Models take turns in blocks of this many decisions: side by side in one run (machine noise
 #: hits all alike), but each model runs warm, as on a robot that runs one model. (Alternating
 #: every single decision made LightGBM 30-40% slower: RF, AdaBoost and KNN evict its trees
@@ -68,10 +71,15 @@ QUICK_PARAMS: dict[str, dict[str, Any]] = {"rf": {"n_estimators": 50}, "adaboost
 BLOCK = 50
 #: AdaBoost and KNN decide on every 12th state (300 of 3,600), the others on all of them.
 SLOW_EVERY = 12
-TARGETS = {"decision_ms_median": (1.0, "max"), "decision_speedup_lgbm_vs_rf": (4.0, "min"),
-           "decision_speedup_batched_vs_per_action": (5.0, "min"), "decision_ms_median_h3": (20.0, "max"),
-           "decision_ms_median_h3_levels": (10.0, "max"),
-           "retrain_s_lgbm": (3.0, "max"), "decision_speedup_batched_vs_sklearn_per_action": (5.0, "min")}
+TARGETS = {
+    "decision_ms_median": (1.0, "max"),
+    "decision_speedup_lgbm_vs_rf": (4.0, "min"),
+    "decision_speedup_batched_vs_per_action": (5.0, "min"),
+    "decision_ms_median_h3": (20.0, "max"),
+    "decision_ms_median_h3_levels": (10.0, "max"),
+    "retrain_s_lgbm": (3.0, "max"),
+    "decision_speedup_batched_vs_sklearn_per_action": (5.0, "min"),
+}
 
 
 def _data(quick: bool) -> tuple[Dataset, UserModel | None]:
@@ -102,9 +110,17 @@ def _sklearn_lgbm(train_ds: Dataset, quick: bool) -> Any:
     loop in scikit-learn style calls)."""
     import lightgbm
 
-    clf = lightgbm.LGBMClassifier(n_estimators=100 if quick else 500, learning_rate=0.4, num_leaves=80,
-                                  subsample=1.0, n_jobs=1, random_state=0, deterministic=True,
-                                  force_col_wise=True, verbose=-1)
+    clf = lightgbm.LGBMClassifier(
+        n_estimators=100 if quick else 500,
+        learning_rate=0.4,
+        num_leaves=80,
+        subsample=1.0,
+        n_jobs=1,
+        random_state=0,
+        deterministic=True,
+        force_col_wise=True,
+        verbose=-1,
+    )
     return clf.fit(train_ds.model_inputs(), train_ds.y)
 
 
@@ -141,8 +157,7 @@ def run(quick: bool = False) -> dict[str, float]:
         params = dict(QUICK_PARAMS.get(name, {}) if quick else {})
         if name == "rf" and not quick:
             params["n_jobs"] = 2  # training only; prediction of small batches uses one job
-        models[name] = train_model(train_ds, name, params, seed=0, test_size=None,
-                                   transition=False).model
+        models[name] = train_model(train_ds, name, params, seed=0, test_size=None, transition=False).model
         train_s[name] = time.perf_counter() - t0
     t0 = time.perf_counter()
     compiled = CompiledLightGBM.for_model(models["lgbm"])  # from the cache if compiled before
@@ -169,7 +184,7 @@ def run(quick: bool = False) -> dict[str, float]:
     perf = time.perf_counter
     slow = {"adaboost", "knn"}  # 30-110 ms per decision: every SLOW_EVERY-th state only
     for start in range(0, len(contexts), BLOCK):  # side by side, block by block
-        block = list(enumerate(contexts))[start:start + BLOCK]
+        block = list(enumerate(contexts))[start : start + BLOCK]
         for name, mod in modules.items():
             for k, ctx in block:
                 if name in slow and k % SLOW_EVERY:
@@ -202,22 +217,32 @@ def run(quick: bool = False) -> dict[str, float]:
         suffix = "_same_predictor" + name.removeprefix("lgbm")
         out[f"decision_ms_median_per_action{suffix}"] = _ms(ts)[0]
         out[f"decision_speedup_batched_vs_per_action{suffix}"] = (
-            out[f"decision_ms_median_per_action{suffix}"] / out[f"decision_ms_median_{name}"])
+            out[f"decision_ms_median_per_action{suffix}"] / out[f"decision_ms_median_{name}"]
+        )
     default_suffix = "_same_predictor" + default.removeprefix("lgbm")
     out["decision_ms_median_per_action_same_predictor"] = out[
-        f"decision_ms_median_per_action{default_suffix}"]
+        f"decision_ms_median_per_action{default_suffix}"
+    ]
     out["decision_speedup_batched_vs_per_action_same_predictor"] = (
-        out["decision_ms_median_per_action_same_predictor"] / out["decision_ms_median_lgbm"])
+        out["decision_ms_median_per_action_same_predictor"] / out["decision_ms_median_lgbm"]
+    )
     out["decision_ms_median_per_action_sklearn"] = _ms(per_action_sk)[0]
-    out["decision_speedup_batched_vs_sklearn_per_action"] = (out["decision_ms_median_per_action_sklearn"]
-                                                             / out["decision_ms_median_lgbm"])
+    out["decision_speedup_batched_vs_sklearn_per_action"] = (
+        out["decision_ms_median_per_action_sklearn"] / out["decision_ms_median_lgbm"]
+    )
     out["decision_speedup_batched_vs_per_action"] = out["decision_speedup_batched_vs_sklearn_per_action"]
     # horizon 3: beam search with the transition model
     transition = TransitionModel().fit(train_ds)
-    h3 = MPCDecision(model=models["lgbm"], horizon=3, transition=transition, objective="labels",
-                     compiled="always" if compiled is not None else "never")
-    h3_booster = MPCDecision(model=models["lgbm"], horizon=3, transition=transition, objective="labels",
-                             compiled="never")
+    h3 = MPCDecision(
+        model=models["lgbm"],
+        horizon=3,
+        transition=transition,
+        objective="labels",
+        compiled="always" if compiled is not None else "never",
+    )
+    h3_booster = MPCDecision(
+        model=models["lgbm"], horizon=3, transition=transition, objective="labels", compiled="never"
+    )
     h3_ctx = contexts[: (60 if quick else 600)]
     h3_times, h3_booster_times = [], []
     for i, ctx in enumerate(h3_ctx):
@@ -234,20 +259,29 @@ def run(quick: bool = False) -> dict[str, float]:
     ex_ctx = contexts[:: max(1, len(contexts) // (5 if quick else 20))][: 5 if quick else 20]
     for ctx in ex_ctx:
         t0 = perf()
-        full = plan(predictors[default], ctx.state, ADAPTIVE_ACTIONS, horizon=3, transition=transition,
-                    beam_width=None)
+        full = plan(
+            predictors[default],
+            ctx.state,
+            ADAPTIVE_ACTIONS,
+            horizon=3,
+            transition=transition,
+            beam_width=None,
+        )
         ex_times.append(perf() - t0)
         agree += ADAPTIVE_ACTIONS[full.sequence[0]] == decide_now(h3, ctx).action
     out["decision_ms_h3_exhaustive"] = _ms(ex_times)[0]
     out["h3_beam_agreement"] = agree / len(ex_ctx)
     # the levels objective: exact dynamic programming over the robot states (H=2, H=3)
     level = LevelModel().fit(train_ds)
-    lv_ctx = [context_from_state(c.state, round=1 + i % 12)
-              for i, c in enumerate(contexts[: (60 if quick else 600)])]
+    lv_ctx = [
+        context_from_state(c.state, round=1 + i % 12)
+        for i, c in enumerate(contexts[: (60 if quick else 600)])
+    ]
     for h in (2, 3):
         for suffix, mode in (("", "always" if compiled is not None else "never"), ("_booster", "never")):
-            mod = MPCDecision(model=models["lgbm"], horizon=h, level_model=level, talk_rounds=12,
-                              compiled=mode)
+            mod = MPCDecision(
+                model=models["lgbm"], horizon=h, level_model=level, talk_rounds=12, compiled=mode
+            )
             mod.prepare()
             ts = []
             for i, ctx in enumerate(lv_ctx):
@@ -289,12 +323,14 @@ def run(quick: bool = False) -> dict[str, float]:
     # a sanity check that the batched and per-action paths agree on the choice
     ctx = contexts[0]
     p = models["lgbm"].predict_proba(candidate_matrix(ctx.state))
-    out["per_action_agrees"] = float(ADAPTIVE_ACTIONS[int(np.argmax(p[:, 2] - p[:, 0]))]
-                                     == _per_action(models["lgbm"], ctx.state))
+    out["per_action_agrees"] = float(
+        ADAPTIVE_ACTIONS[int(np.argmax(p[:, 2] - p[:, 0]))] == _per_action(models["lgbm"], ctx.state)
+    )
     if compiled is not None:  # the compiled predictor gives LightGBM's numbers exactly
         X = np.vstack([candidate_matrix(c.state) for c in contexts[:200]])
-        out["lgbm_compiled_exact"] = float(np.array_equal(compiled.predict_proba(X),
-                                                          models["lgbm"].predict_proba(X)))
+        out["lgbm_compiled_exact"] = float(
+            np.array_equal(compiled.predict_proba(X), models["lgbm"].predict_proba(X))
+        )
     for key, (target, kind) in TARGETS.items():
         out[f"{key}_target"] = target
         met = out[key] <= target if kind == "max" else out[key] >= target

@@ -229,9 +229,14 @@ def _under_flood(url: str, contexts: list[Any]) -> dict[str, float]:
             # Enough requests to outlast the measurement (~60 decisions every 50 ms, plus slack).
             count = int(FLOOD_RATE * (len(contexts) * 0.06 + 3))
             flood = await asyncio.create_subprocess_exec(
-                sys.executable, str(ROOT / "tests" / "support" / "flood.py"), url, "flooder", str(FLOOD_RATE),
+                sys.executable,
+                str(ROOT / "tests" / "support" / "flood.py"),
+                url,
+                "flooder",
+                str(FLOOD_RATE),
                 str(count),
-                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
             )
             await asyncio.sleep(1.0)  # the flood is on
             loud, fallbacks = await paced(rd)

@@ -80,8 +80,10 @@ async def _naoqi(n: int) -> dict[str, float]:
     bus = EventBus(clock)
     await bus.start()
     # no periodic polling, so that it does not mix into the figures
-    robot = NaoqiRobot("naoqi+tcp://" + standin.url.split("://", 1)[1],
-                       NaoqiConfig(gaze_rate_hz=0.01, emotion_rate_hz=0.01, face_lost_after_s=None))
+    robot = NaoqiRobot(
+        "naoqi+tcp://" + standin.url.split("://", 1)[1],
+        NaoqiConfig(gaze_rate_hz=0.01, emotion_rate_hz=0.01, face_lost_after_s=None),
+    )
     figures: dict[str, float] = {}
     try:
         await robot.setup(bus, clock)

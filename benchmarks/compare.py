@@ -33,8 +33,12 @@ def _python(checkout: Path) -> str:
 def _run(checkout: Path, extra: list[str]) -> dict[str, float]:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "figures.json"
-        proc = subprocess.run([_python(checkout), str(checkout / "benchmarks" / "run.py"), *extra,
-                               "--out", str(out)], cwd=checkout, capture_output=True, text=True)
+        proc = subprocess.run(
+            [_python(checkout), str(checkout / "benchmarks" / "run.py"), *extra, "--out", str(out)],
+            cwd=checkout,
+            capture_output=True,
+            text=True,
+        )
         if not out.exists():
             raise SystemExit(f"error: the benchmarks of {checkout} failed:\n{proc.stderr[-2000:]}")
         figures: dict[str, float] = json.loads(out.read_text(encoding="utf-8"))
@@ -43,8 +47,9 @@ def _run(checkout: Path, extra: list[str]) -> dict[str, float]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("other", type=Path,
-                        help="the other checkout (e.g. a git worktree of the base commit)")
+    parser.add_argument(
+        "other", type=Path, help="the other checkout (e.g. a git worktree of the base commit)"
+    )
     parser.add_argument("--rounds", type=int, default=3, help="runs of each checkout (default 3)")
     parser.add_argument("--quick", action="store_true", help="the benchmarks' smaller workloads")
     parser.add_argument("--only", action="append", default=[], metavar="NAME", help="only bench_NAME")

@@ -31,8 +31,10 @@ def discover(only: list[str] | None = None) -> list[tuple[str, Path]]:
         wanted = {o.removeprefix("bench_").removesuffix(".py") for o in only}
         unknown = wanted - {n for n, _ in found}
         if unknown:
-            raise SystemExit(f"error: no benchmark named {', '.join(sorted(unknown))} "
-                             f"(available: {', '.join(n for n, _ in found)})")
+            raise SystemExit(
+                f"error: no benchmark named {', '.join(sorted(unknown))} "
+                f"(available: {', '.join(n for n, _ in found)})"
+            )
         found = [(n, p) for n, p in found if n in wanted]
     return found
 
@@ -58,8 +60,9 @@ def _fmt(v: float) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="smaller workloads (a smoke run)")
-    parser.add_argument("--only", action="append", default=None, metavar="NAME",
-                        help="run only bench_NAME.py (repeatable)")
+    parser.add_argument(
+        "--only", action="append", default=None, metavar="NAME", help="run only bench_NAME.py (repeatable)"
+    )
     parser.add_argument("--out", type=Path, default=None, metavar="FILE", help="also write the JSON here")
     args = parser.parse_args(argv)
     if str(ROOT) not in sys.path:

@@ -44,8 +44,10 @@ def _accepted_scripts_match_the_schema() -> Iterator[None]:
         if script is not None and not problems:
             for file in (script.file, *(s.file for s in script.includes.values())):
                 errors = schema_errors(load_yaml12(file))
-                assert not errors, (f"{file}: the loader accepts this script but the generated JSON "
-                                    f"Schema rejects it: {errors}")
+                assert not errors, (
+                    f"{file}: the loader accepts this script but the generated JSON "
+                    f"Schema rejects it: {errors}"
+                )
         return script, problems
 
     with pytest.MonkeyPatch.context() as mp:

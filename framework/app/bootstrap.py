@@ -35,15 +35,18 @@ DEFAULT_PERSONA = "talkative"
 DEFAULT_MODEL = "lgbm"
 
 
-def default_dataset_path(*, n_sims: int = DEFAULT_SIMS, persona: str = DEFAULT_PERSONA,
-                         seed: int = 0) -> Path:
+def default_dataset_path(
+    *, n_sims: int = DEFAULT_SIMS, persona: str = DEFAULT_PERSONA, seed: int = 0
+) -> Path:
     return data_dir() / "datasets" / f"base-{persona}-n{n_sims}-s{seed}-schema{FEATURE_SCHEMA_VERSION}.csv"
 
 
-def default_model_path(*, n_sims: int = DEFAULT_SIMS, persona: str = DEFAULT_PERSONA,
-                       seed: int = 0, model: str = DEFAULT_MODEL) -> Path:
-    return (data_dir() / "models"
-            / f"{model}-{persona}-n{n_sims}-s{seed}-schema{FEATURE_SCHEMA_VERSION}.hrimodel")
+def default_model_path(
+    *, n_sims: int = DEFAULT_SIMS, persona: str = DEFAULT_PERSONA, seed: int = 0, model: str = DEFAULT_MODEL
+) -> Path:
+    return (
+        data_dir() / "models" / f"{model}-{persona}-n{n_sims}-s{seed}-schema{FEATURE_SCHEMA_VERSION}.hrimodel"
+    )
 
 
 def _valid(path: Path) -> bool:
@@ -58,9 +61,16 @@ def _valid(path: Path) -> bool:
     return True
 
 
-def ensure_default_model(reporter: Reporter = SILENT, *, n_sims: int = DEFAULT_SIMS,
-                         persona: str = DEFAULT_PERSONA, seed: int = 0, model: str = DEFAULT_MODEL,
-                         params: dict[str, Any] | None = None, workers: int | None = None) -> Path:
+def ensure_default_model(
+    reporter: Reporter = SILENT,
+    *,
+    n_sims: int = DEFAULT_SIMS,
+    persona: str = DEFAULT_PERSONA,
+    seed: int = 0,
+    model: str = DEFAULT_MODEL,
+    params: dict[str, Any] | None = None,
+    workers: int | None = None,
+) -> Path:
     """Path of the cached default model, generating the dataset and training it if missing.
 
     ``n_sims``, ``params`` (hyper-parameter overrides) and ``workers`` exist for tests and
@@ -83,15 +93,16 @@ def ensure_default_model(reporter: Reporter = SILENT, *, n_sims: int = DEFAULT_S
         if _valid(path):  # someone else finished it while we waited
             return path
         ds_path = default_dataset_path(n_sims=n_sims, persona=persona, seed=seed)
-        ds = _ensure_dataset(ds_path, n_sims=n_sims, persona=persona, seed=seed,
-                             reporter=reporter, workers=workers)
-        _train_default(ds, ds_path, path, model=model, params=params or {}, seed=seed,
-                       reporter=reporter)
+        ds = _ensure_dataset(
+            ds_path, n_sims=n_sims, persona=persona, seed=seed, reporter=reporter, workers=workers
+        )
+        _train_default(ds, ds_path, path, model=model, params=params or {}, seed=seed, reporter=reporter)
     return path
 
 
-def _ensure_dataset(path: Path, *, n_sims: int, persona: str, seed: int, reporter: Reporter,
-                    workers: int | None) -> Any:
+def _ensure_dataset(
+    path: Path, *, n_sims: int, persona: str, seed: int, reporter: Reporter, workers: int | None
+) -> Any:
     from framework.learning.dataset import read_dataset, write_dataset
 
     if path.is_file():
@@ -101,16 +112,18 @@ def _ensure_dataset(path: Path, *, n_sims: int, persona: str, seed: int, reporte
             pass  # a damaged cache file: regenerate it
     from simulator.batch.datasets import generate_dataset
 
-    reporter.message(f"no base dataset cached yet: generating {n_sims} simulated talks ({persona}) into "
-                     f"{path}")
+    reporter.message(
+        f"no base dataset cached yet: generating {n_sims} simulated talks ({persona}) into {path}"
+    )
     ds = generate_dataset(n_sims, persona=persona, seed=seed, workers=workers, reporter=reporter)
     path.parent.mkdir(parents=True, exist_ok=True)
     write_dataset(ds, path)  # atomic
     return ds
 
 
-def _train_default(ds: Any, ds_path: Path, out: Path, *, model: str, params: dict[str, Any],
-                   seed: int, reporter: Reporter) -> None:
+def _train_default(
+    ds: Any, ds_path: Path, out: Path, *, model: str, params: dict[str, Any], seed: int, reporter: Reporter
+) -> None:
     from framework.learning.training import train_model
     from framework.learning.user_models import save_model
 
@@ -118,5 +131,6 @@ def _train_default(ds: Any, ds_path: Path, out: Path, *, model: str, params: dic
     save_model(result.model, out, result.metadata)  # atomic
     if result.metrics is not None:
         m = result.metrics
-        reporter.message(f"cached default model {out} (held-out accuracy {m.accuracy:.3f}, "
-                         f"macro F1 {m.macro_f1:.3f})")
+        reporter.message(
+            f"cached default model {out} (held-out accuracy {m.accuracy:.3f}, macro F1 {m.macro_f1:.3f})"
+        )

@@ -61,39 +61,57 @@ def robot_scheme(robot: str) -> str | None:
         return None
     scheme, sep, _ = text.partition("://")
     if not sep or not scheme:
-        raise ConfigError(f"bad robot URL: no scheme; expected {SIMULATED} (the simulated Pepper) or a robot "
-                          f"URL such as naoqi://nao@HOST or naoqi+tcp://HOST:9559")
+        raise ConfigError(
+            f"bad robot URL: no scheme; expected {SIMULATED} (the simulated Pepper) or a robot "
+            f"URL such as naoqi://nao@HOST or naoqi+tcp://HOST:9559"
+        )
     return scheme.lower()
 
 
-def make_cast(robot: str = SIMULATED, *, persona: str = "talkative", individual: int | None = None,
-              seed: int = 0, password_file: str | Path | None = None,
-              options: Mapping[str, Any] | None = None) -> Cast:
+def make_cast(
+    robot: str = SIMULATED,
+    *,
+    persona: str = "talkative",
+    individual: int | None = None,
+    seed: int = 0,
+    password_file: str | Path | None = None,
+    options: Mapping[str, Any] | None = None,
+) -> Cast:
     """The cast of a run on ``robot`` (see the module docs)."""
     scheme = robot_scheme(robot)
     if scheme is None:
         if password_file is not None or options:
-            raise ConfigError("a robot password file and robot options need a robot URL "
-                              "(the simulated Pepper takes none)")
+            raise ConfigError(
+                "a robot password file and robot options need a robot URL (the simulated Pepper takes none)"
+            )
         from simulator.live.participant import SimulatedParticipant
         from simulator.live.pepper import SimulatedPepper
         from simulator.user.persona_user import create_user
 
         user = create_user(persona, individual, seed)  # a bad persona fails before the run
-        return Cast(robot=SimulatedPepper(), person=user.person_id, participant=SimulatedParticipant(user),
-                    judge=user.judge_feedback)
+        return Cast(
+            robot=SimulatedPepper(),
+            person=user.person_id,
+            participant=SimulatedParticipant(user),
+            judge=user.judge_feedback,
+        )
     given = dict(options or {})
     for key in _PROVIDED:
         if key in given:
             raise ConfigError(f"robot option {key!r} is not an option: it comes with the robot URL")
     if scheme not in ROBOTS:
         known = ", ".join(f"{n}://" for n in ROBOTS.names())
-        raise ConfigError(f"bad robot URL: no robot backend for {scheme}:// "
-                          f"(available: {SIMULATED}, {known})")
-    backend = ROBOTS.build(scheme, given, provided={
-        "url": robot, "password_file": None if password_file is None else str(password_file)})
+        raise ConfigError(
+            f"bad robot URL: no robot backend for {scheme}:// (available: {SIMULATED}, {known})"
+        )
+    backend = ROBOTS.build(
+        scheme,
+        given,
+        provided={"url": robot, "password_file": None if password_file is None else str(password_file)},
+    )
     if not isinstance(backend, RobotBackend):
-        raise ConfigError(f"robot backend {scheme!r} did not build a RobotBackend "
-                          f"(got {type(backend).__name__})")
+        raise ConfigError(
+            f"robot backend {scheme!r} did not build a RobotBackend (got {type(backend).__name__})"
+        )
     shown = str(getattr(backend, "url", f"{scheme}://..."))  # backends mask their password in str()
     return Cast(robot=backend, person=ROBOT_PERSON, shown=shown)

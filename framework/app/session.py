@@ -79,6 +79,7 @@ if TYPE_CHECKING:
 
 log = logging.getLogger("adaptive_hri.session")
 
+
 @dataclass
 class SessionConfig:
     """Everything that defines a run (the ``hri run`` options)."""
@@ -141,10 +142,15 @@ class TalkOutcome:
 
     @classmethod
     def of(cls, result: TalkResult) -> TalkOutcome:
-        return cls(status=result.status, error=result.error, rounds=len(result.rounds),
-                   timed_out=sum(1 for r in result.rounds if r.timed_out),
-                   rewards=tuple(d.feedback.reward for d in result.decisions if d.feedback is not None),
-                   decisions=len(result.decisions), duration=result.duration)
+        return cls(
+            status=result.status,
+            error=result.error,
+            rounds=len(result.rounds),
+            timed_out=sum(1 for r in result.rounds if r.timed_out),
+            rewards=tuple(d.feedback.reward for d in result.decisions if d.feedback is not None),
+            decisions=len(result.decisions),
+            duration=result.duration,
+        )
 
 
 @dataclass
@@ -211,8 +217,9 @@ def make_transport(broker: str | BrokerUrl | None, client_id: str | None = None)
         from framework.mqtt.transport import MqttTransport
     except ModuleNotFoundError as exc:
         if exc.name == "framework.mqtt.transport":
-            raise ConfigError("the MQTT transport (framework.mqtt.transport) is not "
-                              "available in this installation") from None
+            raise ConfigError(
+                "the MQTT transport (framework.mqtt.transport) is not available in this installation"
+            ) from None
         raise
     # Only what this robot needs from other processes: replies of the decision service and a
     # remote camera's perception. Subscribing to everything the local bus listens to (the log
@@ -249,21 +256,35 @@ def default_model(reporter: Reporter = SILENT) -> Path:
     return ensure_default_model(reporter)
 
 
-def make_decision_module(name: str, *, seed: int = 0, bus: EventBus | None = None, clock: Clock | None = None,
-                         person: str = "", options: dict[str, Any] | None = None,
-                         reporter: Reporter = SILENT) -> DecisionModule:
+def make_decision_module(
+    name: str,
+    *,
+    seed: int = 0,
+    bus: EventBus | None = None,
+    clock: Clock | None = None,
+    person: str = "",
+    options: dict[str, Any] | None = None,
+    reporter: Reporter = SILENT,
+) -> DecisionModule:
     """Build the registered decision module ``name`` with the user's ``options``.
 
     The run provides ``seed``, ``bus``, ``clock``, ``person`` and the default user model (built
     on first use, see :mod:`framework.app.bootstrap`) to the modules that declare them.
     """
     model = functools.partial(default_model, reporter)
-    provided: dict[str, Any] = {"seed": seed, "bus": bus, "clock": clock, "person": person,
-                                "model": model, "default_model": model}
+    provided: dict[str, Any] = {
+        "seed": seed,
+        "bus": bus,
+        "clock": clock,
+        "person": person,
+        "model": model,
+        "default_model": model,
+    }
     module = DECISION_MODULES.build(name, options, provided=provided)
     if not isinstance(module, DecisionModule):
-        raise ConfigError(f"decision module {name!r} did not build a DecisionModule "
-                          f"(got {type(module).__name__})")
+        raise ConfigError(
+            f"decision module {name!r} did not build a DecisionModule (got {type(module).__name__})"
+        )
     return module
 
 
@@ -315,8 +336,9 @@ class Session:
         if cfg.talks < 1:
             raise ConfigError(f"the number of talks must be at least 1 (got {cfg.talks})")
         if cfg.gaze_strategy is not None and cfg.gaze_strategy not in GAZE_STRATEGIES:
-            raise ConfigError(f"gaze strategy {cfg.gaze_strategy!r} is not one of "
-                              f"{', '.join(GAZE_STRATEGIES)}")
+            raise ConfigError(
+                f"gaze strategy {cfg.gaze_strategy!r} is not one of {', '.join(GAZE_STRATEGIES)}"
+            )
         load_action_modules(cfg.actions_modules)
         from framework.dsl.loader import load_script
 
@@ -327,8 +349,14 @@ class Session:
                 raise ConfigError(problem)
         decision_factory(cfg.decision)
         # a bad persona, robot URL or robot option fails before the run
-        self.cast = make_cast(cfg.robot, persona=cfg.persona, individual=cfg.individual, seed=cfg.seed,
-                              password_file=cfg.robot_password_file, options=cfg.robot_options)
+        self.cast = make_cast(
+            cfg.robot,
+            persona=cfg.persona,
+            individual=cfg.individual,
+            seed=cfg.seed,
+            password_file=cfg.robot_password_file,
+            options=cfg.robot_options,
+        )
         if cfg.operator_console is not None:
             from framework.runtime.console.config import require_web_stack
 
@@ -340,8 +368,9 @@ class Session:
         script = self.prepare()
         cfg = self.config
         assert self.cast is not None, "prepare() builds the cast"
-        self.clock = clock = make_clock(cfg.realtime or cfg.broker is not None or not self.cast.simulated,
-                                        cfg.speed)
+        self.clock = clock = make_clock(
+            cfg.realtime or cfg.broker is not None or not self.cast.simulated, cfg.speed
+        )
         t0 = time.perf_counter()
         try:
             clock.run(self._main(script, clock))
@@ -350,12 +379,19 @@ class Session:
         finally:
             if self.writer is not None:
                 self.writer.close()
-        return SessionResult(talks=list(self.results), outcomes=list(self.outcomes),
-                             interrupted=self.interrupted, log=cfg.log,
-                             events_logged=self.writer.count if self.writer else 0,
-                             wall_s=time.perf_counter() - t0, setup_s=self.setup_s, clock_s=clock.now(),
-                             gaze_strategies=self.gaze_strategies, stopped_by=self.stopped_by,
-                             error=self.error)
+        return SessionResult(
+            talks=list(self.results),
+            outcomes=list(self.outcomes),
+            interrupted=self.interrupted,
+            log=cfg.log,
+            events_logged=self.writer.count if self.writer else 0,
+            wall_s=time.perf_counter() - t0,
+            setup_s=self.setup_s,
+            clock_s=clock.now(),
+            gaze_strategies=self.gaze_strategies,
+            stopped_by=self.stopped_by,
+            error=self.error,
+        )
 
     def _keep(self, result: TalkResult) -> None:
         self.results.append(result)  # the last KEEP_TALKS in full
@@ -420,15 +456,26 @@ class Session:
             await cast.robot.setup(bus, clock)  # a robot that cannot be reached fails here, first
             robot = cast.robot
             robot.on_lost(self._on_robot_lost)
-            decision = make_decision_module(cfg.decision, seed=cfg.seed, bus=bus, clock=clock, person=person,
-                                            options=cfg.decision_options, reporter=cfg.reporter)
+            decision = make_decision_module(
+                cfg.decision,
+                seed=cfg.seed,
+                bus=bus,
+                clock=clock,
+                person=person,
+                options=cfg.decision_options,
+                reporter=cfg.reporter,
+            )
             t_setup = time.perf_counter()
             await decision.setup()
             self.setup_s = time.perf_counter() - t_setup
             on = "" if cast.simulated else f", robot {cast.shown}"
-            bus.publish_nowait(LogMessage(message=f"session: {Path(cfg.script).name}, seed {cfg.seed}, "
-                                                  f"decision {cfg.decision}, person {person}{on}, "
-                                                  f"{cfg.talks} talk(s)"))
+            bus.publish_nowait(
+                LogMessage(
+                    message=f"session: {Path(cfg.script).name}, seed {cfg.seed}, "
+                    f"decision {cfg.decision}, person {person}{on}, "
+                    f"{cfg.talks} talk(s)"
+                )
+            )
             if cast.participant is not None:
                 participant = cast.participant
                 await participant.setup(bus, clock)  # the person sits down: their face is found
@@ -437,16 +484,18 @@ class Session:
             stop_signals.enter_context(on_stop_signal(loop, self._on_signal))
             if self.error is not None:  # the robot was lost while the decision module was set up
                 return
-            self._talks_task = loop.create_task(self._talks(script, bus, clock, robot, participant, decision,
-                                                            world))
+            self._talks_task = loop.create_task(
+                self._talks(script, bus, clock, robot, participant, decision, world)
+            )
             try:
                 await self._talks_task
             except asyncio.CancelledError:
                 if not self.interrupted and self.error is None:
                     raise
             if self.interrupted:
-                bus.publish_nowait(LogMessage(level="warning",
-                                              message="interrupted: run stopped by the user"))
+                bus.publish_nowait(
+                    LogMessage(level="warning", message="interrupted: run stopped by the user")
+                )
         finally:
             stop_signals.close()
             if self._robot_stop is not None:
@@ -466,8 +515,12 @@ class Session:
                 if any(t.status == "cancelled" for t in self.results) and not self.interrupted:
                     self.stopped_by = self.operator_console.stopped_by
                 self.operator_console.end_of_stream(
-                    f"{self.stopped_by} stopped the talk" if self.stopped_by
-                    else "the run was interrupted" if self.interrupted else "the run ended")
+                    f"{self.stopped_by} stopped the talk"
+                    if self.stopped_by
+                    else "the run was interrupted"
+                    if self.interrupted
+                    else "the run ended"
+                )
                 await self.operator_console.stop()  # the pages keep the final state
 
     async def _open_console(self, config: ConsoleConfig, bus: EventBus, script: Any, clock: Clock) -> None:
@@ -475,13 +528,21 @@ class Session:
 
         from framework.runtime.console.server import console_banner, open_live_console
 
-        self.operator_console = await open_live_console(replace(config, virtual_clock=clock.virtual), bus,
-                                                        script)
+        self.operator_console = await open_live_console(
+            replace(config, virtual_clock=clock.virtual), bus, script
+        )
         self.config.reporter.message(console_banner(self.operator_console))
 
-    async def _talks(self, script: Any, bus: EventBus, clock: Clock, robot: RobotBackend,
-                     participant: SimulatedParticipant | None, decision: DecisionModule,
-                     world: WorldState) -> None:
+    async def _talks(
+        self,
+        script: Any,
+        bus: EventBus,
+        clock: Clock,
+        robot: RobotBackend,
+        participant: SimulatedParticipant | None,
+        decision: DecisionModule,
+        world: WorldState,
+    ) -> None:
         cfg = self.config
         if self.operator_console is not None and self.operator_console.config.wait_for_viewer:
             await self.operator_console.wait_for_viewer()
@@ -490,13 +551,23 @@ class Session:
         # a progress bar over the talks for quiet multi-talk runs (the transcript shows them otherwise)
         reporter = cfg.reporter if not cfg.transcript and cfg.talks > 1 else SILENT
         with reporter.task("talks", total=cfg.talks) as progress:
-            await self._run_talks(script, bus, clock, robot, participant, decision, world, rng, fixed,
-                                  progress.advance)
+            await self._run_talks(
+                script, bus, clock, robot, participant, decision, world, rng, fixed, progress.advance
+            )
 
-    async def _run_talks(self, script: Any, bus: EventBus, clock: Clock, robot: RobotBackend,
-                         participant: SimulatedParticipant | None, decision: DecisionModule,
-                         world: WorldState, rng: random.Random, fixed: str | None,
-                         advance: Callable[[], None]) -> None:
+    async def _run_talks(
+        self,
+        script: Any,
+        bus: EventBus,
+        clock: Clock,
+        robot: RobotBackend,
+        participant: SimulatedParticipant | None,
+        decision: DecisionModule,
+        world: WorldState,
+        rng: random.Random,
+        fixed: str | None,
+        advance: Callable[[], None],
+    ) -> None:
         from framework.runtime.planner import Planner
 
         cfg = self.config
@@ -508,10 +579,20 @@ class Session:
             if participant is not None:
                 await participant.start_talk(talk, strategy)
             await robot.start_talk(talk, strategy)
-            planner = self._planner = Planner(script, bus=bus, clock=clock, robot=robot, decision=decision,
-                                              talk=talk, variables=dict(cfg.variables), reward=cfg.reward,
-                                              person=self.cast.person, judge=self.cast.judge,
-                                              world=world, operator=self.operator_console)
+            planner = self._planner = Planner(
+                script,
+                bus=bus,
+                clock=clock,
+                robot=robot,
+                decision=decision,
+                talk=talk,
+                variables=dict(cfg.variables),
+                reward=cfg.reward,
+                person=self.cast.person,
+                judge=self.cast.judge,
+                world=world,
+                operator=self.operator_console,
+            )
             try:
                 result = await planner.run()
             except asyncio.CancelledError:
@@ -525,8 +606,6 @@ class Session:
                 break
             await decision.end_talk(talk)
             advance()
-
-
 
 
 def run_session(config: SessionConfig) -> SessionResult:

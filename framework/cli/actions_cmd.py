@@ -15,12 +15,20 @@ from framework.cli.console import make_console
 
 
 def register(subparsers: Any) -> None:
-    p = subparsers.add_parser("actions", help="list the registered actions and their parameters",
-                              description="List every registered action (built-in, installed plugins, "
-                                          "--actions modules) with its description and parameters.")
+    p = subparsers.add_parser(
+        "actions",
+        help="list the registered actions and their parameters",
+        description="List every registered action (built-in, installed plugins, "
+        "--actions modules) with its description and parameters.",
+    )
     p.add_argument("--json", action="store_true", help="print JSON (name, description, adaptive, parameters)")
-    p.add_argument("--actions", action="append", default=[], metavar="MODULE",
-                   help="also import custom actions from a module or .py file (repeatable)")
+    p.add_argument(
+        "--actions",
+        action="append",
+        default=[],
+        metavar="MODULE",
+        help="also import custom actions from a module or .py file (repeatable)",
+    )
     p.set_defaults(func=run)
 
 
@@ -38,8 +46,15 @@ def describe_parameters(schema: dict[str, Any]) -> str:
             t = spec.get("type", "any")
             kind = "|".join(t) if isinstance(t, list) else str(t)
         lo, hi = spec.get("minimum"), spec.get("maximum")
-        extra = (f" {lo}..{hi}" if lo is not None and hi is not None else f" >= {lo}" if lo is not None
-                 else f" <= {hi}" if hi is not None else "")
+        extra = (
+            f" {lo}..{hi}"
+            if lo is not None and hi is not None
+            else f" >= {lo}"
+            if lo is not None
+            else f" <= {hi}"
+            if hi is not None
+            else ""
+        )
         parts.append(f"{name}: {kind}{extra}{' (required)' if name in required else ''}")
     return "; ".join(parts)
 
@@ -47,8 +62,16 @@ def describe_parameters(schema: dict[str, Any]) -> str:
 def action_records() -> list[dict[str, Any]]:
     from actions import ACTIONS
 
-    return [{"name": name, "description": cls.description, "adaptive": bool(cls.adaptive),
-             "module": cls.__module__, "parameters": cls.parameters} for name, cls in ACTIONS.items()]
+    return [
+        {
+            "name": name,
+            "description": cls.description,
+            "adaptive": bool(cls.adaptive),
+            "module": cls.__module__,
+            "parameters": cls.parameters,
+        }
+        for name, cls in ACTIONS.items()
+    ]
 
 
 def run(args: argparse.Namespace) -> int:
@@ -68,7 +91,11 @@ def run(args: argparse.Namespace) -> int:
     table.add_column("parameters")
     table.add_column("description")
     for r in sorted(records, key=lambda r: (r["adaptive"], r["name"])):
-        table.add_row(r["name"], "adaptive" if r["adaptive"] else "basic",
-                      describe_parameters(r["parameters"]), r["description"])
+        table.add_row(
+            r["name"],
+            "adaptive" if r["adaptive"] else "basic",
+            describe_parameters(r["parameters"]),
+            r["description"],
+        )
     console.print(table)
     return 0

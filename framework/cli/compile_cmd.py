@@ -22,14 +22,20 @@ from framework.core.errors import ConfigError
 
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser(
-        "compile-model", help="compile a LightGBM model file with lleaves (faster decisions)",
+        "compile-model",
+        help="compile a LightGBM model file with lleaves (faster decisions)",
         description="Compile the trees of a LightGBM model file (from 'hri train', or the cached "
-                    "default model if MODEL is omitted) to machine code with lleaves and cache "
-                    "it; 'hri run' uses the compiled version automatically.")
-    p.add_argument("model", nargs="?", type=Path, metavar="MODEL",
-                   help="model file (default: the cached default model)")
-    p.add_argument("--background", action="store_true",
-                   help="low CPU priority; skip if another process compiles the same model")
+        "default model if MODEL is omitted) to machine code with lleaves and cache "
+        "it; 'hri run' uses the compiled version automatically.",
+    )
+    p.add_argument(
+        "model", nargs="?", type=Path, metavar="MODEL", help="model file (default: the cached default model)"
+    )
+    p.add_argument(
+        "--background",
+        action="store_true",
+        help="low CPU priority; skip if another process compiles the same model",
+    )
     p.set_defaults(func=run)
 
 
@@ -68,6 +74,5 @@ def run(args: argparse.Namespace) -> int:
             return 0
         raise ConfigError(f"{path}: lleaves could not reproduce LightGBM's predictions; not compiled")
     what = "already compiled" if compiled.from_cache else f"compiled in {compiled.compile_s:.1f} s"
-    err.print(f"{path}: {what} ({time.perf_counter() - t0:.1f} s) -> {compiled_cache_dir()}/"
-              f"{compiled.key}.o")
+    err.print(f"{path}: {what} ({time.perf_counter() - t0:.1f} s) -> {compiled_cache_dir()}/{compiled.key}.o")
     return 0

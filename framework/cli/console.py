@@ -26,14 +26,23 @@ def make_console(*, stderr: bool = False, highlight: bool = False) -> Console:
     from rich.rule import Rule
 
     class _PlainConsole(Console):
-        def rule(self, title: Any = "", *, characters: str = "─", style: Any = "rule.line",
-                 align: Any = "center") -> None:
-            self.print(Rule(title=title, characters=characters, style=style, align=align),
-                       width=PLAIN_RULE_WIDTH)
+        def rule(
+            self, title: Any = "", *, characters: str = "─", style: Any = "rule.line", align: Any = "center"
+        ) -> None:
+            self.print(
+                Rule(title=title, characters=characters, style=style, align=align), width=PLAIN_RULE_WIDTH
+            )
 
     stream = sys.stderr if stderr else sys.stdout
     isatty = getattr(stream, "isatty", None)
     if isatty is not None and isatty():
         return Console(stderr=stderr, highlight=highlight)
-    return _PlainConsole(stderr=stderr, highlight=False, soft_wrap=True, width=PLAIN_WIDTH,
-                         color_system=None, force_terminal=False, force_interactive=False)
+    return _PlainConsole(
+        stderr=stderr,
+        highlight=False,
+        soft_wrap=True,
+        width=PLAIN_WIDTH,
+        color_system=None,
+        force_terminal=False,
+        force_interactive=False,
+    )

@@ -21,18 +21,33 @@ CONSOLE_DEFAULT = "127.0.0.1:8765"
 
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser(
-        "console", help="review a recorded run in the browser (time slider)",
+        "console",
+        help="review a recorded run in the browser (time slider)",
         description="Serve the operator console for a JSON Lines event log written by hri run --log: the "
-                    "page shows the run at the time chosen with a slider. Serves until Ctrl-C.")
+        "page shows the run at the time chosen with a slider. Serves until Ctrl-C.",
+    )
     p.add_argument("log", type=Path, metavar="LOG", help="event log written by hri run --log")
-    p.add_argument("--script", type=Path, default=None, metavar="FILE",
-                   help="the run's activity script, shown as a tree (default: the one the log names, if it "
-                        "exists)")
-    p.add_argument("--bind", default=CONSOLE_DEFAULT, metavar="[HOST:]PORT",
-                   help=f"where to serve (default {CONSOLE_DEFAULT}); off loopback a token is required")
-    p.add_argument("--token-file", type=Path, default=None, metavar="FILE",
-                   help="the access token (first line of FILE; else $HRI_CONSOLE_TOKEN; else a new one is "
-                        "printed once when binding off loopback)")
+    p.add_argument(
+        "--script",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="the run's activity script, shown as a tree (default: the one the log names, if it exists)",
+    )
+    p.add_argument(
+        "--bind",
+        default=CONSOLE_DEFAULT,
+        metavar="[HOST:]PORT",
+        help=f"where to serve (default {CONSOLE_DEFAULT}); off loopback a token is required",
+    )
+    p.add_argument(
+        "--token-file",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="the access token (first line of FILE; else $HRI_CONSOLE_TOKEN; else a new one is "
+        "printed once when binding off loopback)",
+    )
     p.set_defaults(func=run)
 
 
@@ -49,8 +64,13 @@ def run(args: argparse.Namespace) -> int:
     from framework.runtime.console.server import ConsoleServer
 
     log = ReplayLog.load(args.log)  # EventLogError names FILE:LINE of every broken line
-    cfg = ConsoleConfig(host=host, port=port, token_file=args.token_file, interactive=False,
-                        title=f"replay of {args.log.name}")
+    cfg = ConsoleConfig(
+        host=host,
+        port=port,
+        token_file=args.token_file,
+        interactive=False,
+        title=f"replay of {args.log.name}",
+    )
     console = ConsoleServer(cfg, replay=log, tree=_tree(log, args.script))
     asyncio.run(_serve(console))
     return 0
@@ -74,8 +94,10 @@ def _tree(log: Any, script: Path | None) -> dict[str, Any]:
         return script_tree(load_script(path))
     except HriError as exc:  # a script that no longer validates still replays
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        print(f"warning: {path}: cannot load the script ({first}); showing the steps of the log",
-              file=sys.stderr)
+        print(
+            f"warning: {path}: cannot load the script ({first}); showing the steps of the log",
+            file=sys.stderr,
+        )
         return dict(log.flat_tree())
 
 

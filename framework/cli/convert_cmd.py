@@ -21,9 +21,11 @@ from framework.core.errors import ConfigError
 
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser(
-        "convert-model", help="rewrite a model file in the current data-only format",
+        "convert-model",
+        help="rewrite a model file in the current data-only format",
         description="Load model file OLD and write it to NEW in the current format (plain data: "
-                    "safe to load from any source). Old pickled files need --trust-model.")
+        "safe to load from any source). Old pickled files need --trust-model.",
+    )
     p.add_argument("model", type=Path, metavar="OLD", help="model file to convert")
     p.add_argument("--out", type=Path, required=True, metavar="NEW", help="model file to write")
     p.add_argument("--trust-model", action="store_true", help=TRUST_HELP)
@@ -39,6 +41,9 @@ def run(args: argparse.Namespace) -> int:
     fmt = read_header(out)["payload_format"]
     print(f"wrote {out} ({fmt})", file=sys.stderr)
     if fmt == "joblib":
-        print(f"warning: {out} is still a pickle (the model's state is not plain data); it loads only "
-              "with --trust-model", file=sys.stderr)
+        print(
+            f"warning: {out} is still a pickle (the model's state is not plain data); it loads only "
+            "with --trust-model",
+            file=sys.stderr,
+        )
     return 0

@@ -287,12 +287,15 @@ def _render_only(names: list[str] | None, args: argparse.Namespace, console: Any
     if names is None:
         names = saved_experiments(args.out)
         if not names:
-            raise ConfigError(f"{args.out}: no saved raw results to render; compute them first "
-                              f"(without --render-only)")
+            raise ConfigError(
+                f"{args.out}: no saved raw results to render; compute them first (without --render-only)"
+            )
     protocol = protocol_from_args(args) if _protocol_given(args) else None
     path, files = render_experiments(names, args.out, protocol=protocol)
-    console.print(f"[bold]report[/bold]: {path}  (rendered {', '.join(names)} again from the saved raw "
-                  f"results: {len(files)} files, nothing computed)")
+    console.print(
+        f"[bold]report[/bold]: {path}  (rendered {', '.join(names)} again from the saved raw "
+        f"results: {len(files)} files, nothing computed)"
+    )
     return 0
 
 

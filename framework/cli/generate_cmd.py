@@ -19,31 +19,56 @@ from framework.core.errors import ConfigError
 
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser(
-        "generate", help="simulate talks and write a labelled dataset (Algorithm 2)",
+        "generate",
+        help="simulate talks and write a labelled dataset (Algorithm 2)",
         description="Run N simulated talks of 12 rounds with a simulated user of a persona (a random "
-                    "robot gaze strategy per talk, a random action policy by default) and write the "
-                    "samples (51 features, label, meta_* columns) as CSV. The same seed gives the same "
-                    "bytes whatever the number of workers; an interrupted run resumes when re-run with "
-                    "the same arguments.")
+        "robot gaze strategy per talk, a random action policy by default) and write the "
+        "samples (51 features, label, meta_* columns) as CSV. The same seed gives the same "
+        "bytes whatever the number of workers; an interrupted run resumes when re-run with "
+        "the same arguments.",
+    )
     p.add_argument("--sims", type=int, required=True, metavar="N", help="simulations (12 samples each)")
-    p.add_argument("--persona", default="talkative", metavar="NAME",
-                   help="persona name (talkative, reserved, anxious) or a persona .yaml file")
+    p.add_argument(
+        "--persona",
+        default="talkative",
+        metavar="NAME",
+        help="persona name (talkative, reserved, anxious) or a persona .yaml file",
+    )
     p.add_argument("--out", type=Path, required=True, metavar="FILE", help="CSV file to write")
     p.add_argument("--seed", type=int, default=0, help="seed of the whole run (default 0)")
-    p.add_argument("--workers", type=int, default=None, metavar="W",
-                   help="worker processes (default: all cores)")
-    p.add_argument("--individual", type=int, default=None, metavar="SEED",
-                   help="simulate one individual sampled from the persona (preferences deviate)")
-    p.add_argument("--policy", default="random", metavar="NAME",
-                   help="action policy: random (default) or a registered decision module (fixed, mpc, ...)")
-    p.add_argument("--policy-option", action="append", default=[], metavar="K=V",
-                   help="option for the decision module (repeatable; V parsed as JSON)")
-    p.add_argument("--rules", type=Path, default=None, metavar="FILE",
-                   help="rule file to use instead of the persona's (simulator/rules/<persona>.rules)")
+    p.add_argument(
+        "--workers", type=int, default=None, metavar="W", help="worker processes (default: all cores)"
+    )
+    p.add_argument(
+        "--individual",
+        type=int,
+        default=None,
+        metavar="SEED",
+        help="simulate one individual sampled from the persona (preferences deviate)",
+    )
+    p.add_argument(
+        "--policy",
+        default="random",
+        metavar="NAME",
+        help="action policy: random (default) or a registered decision module (fixed, mpc, ...)",
+    )
+    p.add_argument(
+        "--policy-option",
+        action="append",
+        default=[],
+        metavar="K=V",
+        help="option for the decision module (repeatable; V parsed as JSON)",
+    )
+    p.add_argument(
+        "--rules",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="rule file to use instead of the persona's (simulator/rules/<persona>.rules)",
+    )
     p.add_argument("--fresh", action="store_true", help="discard an unfinished earlier run of --out")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
-
 
 
 def run(args: argparse.Namespace) -> int:
@@ -57,18 +82,30 @@ def run(args: argparse.Namespace) -> int:
         DECISION_MODULES.get(args.policy)  # ConfigError naming the known modules
         from framework.app.session import default_model
 
-        policy = ModulePolicyFactory(args.policy, parse_key_values(args.policy_option, "--policy-option"),
-                                     provided={"model": default_model})
+        policy = ModulePolicyFactory(
+            args.policy,
+            parse_key_values(args.policy_option, "--policy-option"),
+            provided={"model": default_model},
+        )
     from framework.cli.reporting import RichReporter
 
     console = make_console(stderr=True, highlight=True)
     t0 = time.perf_counter()
     stats: dict[str, Any] = {}
     try:
-        ds = generate_dataset(args.sims, persona=args.persona, seed=args.seed, policy_factory=policy,
-                              workers=args.workers, out=args.out,
-                              reporter=RichReporter(console, enabled=not args.no_progress),
-                              individual=args.individual, rules=args.rules, fresh=args.fresh, stats=stats)
+        ds = generate_dataset(
+            args.sims,
+            persona=args.persona,
+            seed=args.seed,
+            policy_factory=policy,
+            workers=args.workers,
+            out=args.out,
+            reporter=RichReporter(console, enabled=not args.no_progress),
+            individual=args.individual,
+            rules=args.rules,
+            fresh=args.fresh,
+            stats=stats,
+        )
     except UnfinishedRunError as exc:
         raise ConfigError(f"{exc} (--fresh)") from None
     dt = time.perf_counter() - t0
@@ -78,6 +115,8 @@ def run(args: argparse.Namespace) -> int:
     counts = ds.label_counts()
     shares = ", ".join(f"{k} {v / max(1, len(ds)):.1%}" for k, v in counts.items())
     new = len(ds) - 12 * resumed
-    console.print(f"wrote {len(ds)} samples ({args.sims} simulations) to {args.out} in {dt:.1f} s "
-                  f"({new / max(dt, 1e-9):.0f} new samples/s); labels: {shares}")
+    console.print(
+        f"wrote {len(ds)} samples ({args.sims} simulations) to {args.out} in {dt:.1f} s "
+        f"({new / max(dt, 1e-9):.0f} new samples/s); labels: {shares}"
+    )
     return 0

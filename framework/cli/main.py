@@ -22,9 +22,24 @@ from framework.core.signals import Interrupted, stop_signals_raise
 
 #: Sub-command modules, in the order ``hri --help`` lists them.
 COMMAND_MODULES: tuple[str, ...] = (
-    "run", "validate", "schema", "actions", "replay", "timeline", "console",
-    "generate", "rules", "explain", "train", "experiment", "reproduce",
-    "serve", "perceive", "compile", "convert", "robot",
+    "run",
+    "validate",
+    "schema",
+    "actions",
+    "replay",
+    "timeline",
+    "console",
+    "generate",
+    "rules",
+    "explain",
+    "train",
+    "experiment",
+    "reproduce",
+    "serve",
+    "perceive",
+    "compile",
+    "convert",
+    "robot",
 )
 
 
@@ -38,11 +53,14 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="hri", description="adaptive-hri: run, validate and study adaptive "
-                                             "human-robot interaction scenarios.")
+    parser = _Parser(
+        prog="hri",
+        description="adaptive-hri: run, validate and study adaptive human-robot interaction scenarios.",
+    )
     parser.add_argument("--version", action="version", version=f"adaptive-hri {__version__}")
-    parser.add_argument("--debug", action="store_true",
-                        help="show tracebacks (of internal errors and of failing actions)")
+    parser.add_argument(
+        "--debug", action="store_true", help="show tracebacks (of internal errors and of failing actions)"
+    )
     parser.add_argument("-v", "--verbose", action="store_true", help="log more")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name in COMMAND_MODULES:
@@ -78,8 +96,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _main(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.INFO if args.verbose or args.debug else logging.WARNING,
-                        format="%(levelname)s %(name)s: %(message)s")
+    logging.basicConfig(
+        level=logging.INFO if args.verbose or args.debug else logging.WARNING,
+        format="%(levelname)s %(name)s: %(message)s",
+    )
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
@@ -93,8 +113,10 @@ def _main(argv: Sequence[str] | None) -> int:
     except Exception as exc:  # noqa: BLE001 - last line of defence: no raw tracebacks
         if args.debug:
             raise
-        print(f"internal error: {type(exc).__name__}: {exc} (run with --debug for details; "
-              "please report this)", file=sys.stderr)
+        print(
+            f"internal error: {type(exc).__name__}: {exc} (run with --debug for details; please report this)",
+            file=sys.stderr,
+        )
         return 1
 
 

@@ -12,8 +12,10 @@ from framework.core.errors import ConfigError
 from framework.mqtt.broker_url import BrokerUrl, parse_broker_url, read_password_file, with_options
 
 #: What --trust-model means (the help of every command that loads a model file).
-TRUST_HELP = ("load a pickled model file (old format, or a plugin model that is not plain data); "
-              "this file can run arbitrary code: only for files you made")
+TRUST_HELP = (
+    "load a pickled model file (old format, or a plugin model that is not plain data); "
+    "this file can run arbitrary code: only for files you made"
+)
 
 
 def parse_key_values(items: Iterable[str], flag: str) -> dict[str, Any]:
@@ -65,6 +67,7 @@ def broker_from_args(url: str, password_file: str | None, env: Mapping[str, str]
 def plain_help(doc: str | None) -> str:
     """A module docstring as argparse help text: reStructuredText markup removed (````code````
     becomes ``code``, ``:class:`~a.b.C``` becomes ``C``, ``:func:`a.b``` becomes ``a.b``)."""
+
     def role(m: re.Match[str]) -> str:
         target = m.group(2)
         return target.rsplit(".", 1)[-1] if m.group(1) else target

@@ -14,12 +14,19 @@ from framework.cli.console import make_console
 
 
 def register(subparsers: Any) -> None:
-    p = subparsers.add_parser("replay", help="print the transcript of a recorded event log",
-                              description="Print the transcript of a JSON Lines event log written by "
-                                          "'hri run --log FILE'.")
+    p = subparsers.add_parser(
+        "replay",
+        help="print the transcript of a recorded event log",
+        description="Print the transcript of a JSON Lines event log written by 'hri run --log FILE'.",
+    )
     p.add_argument("log", type=Path, metavar="LOG", help="event log (JSON Lines)")
-    p.add_argument("--top", type=int, default=3, metavar="K",
-                   help="candidates shown per decision, and shares per round (default 3; 0 = all)")
+    p.add_argument(
+        "--top",
+        type=int,
+        default=3,
+        metavar="K",
+        help="candidates shown per decision, and shares per round (default 3; 0 = all)",
+    )
     p.set_defaults(func=run)
 
 

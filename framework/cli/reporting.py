@@ -60,8 +60,16 @@ class RichReporter:
             TimeRemainingColumn,
         )
 
-        columns: list[Any] = ([TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                               TimeElapsedColumn(), TimeRemainingColumn()] if total is not None else
-                              [SpinnerColumn(), TextColumn("{task.description}"), TimeElapsedColumn()])
+        columns: list[Any] = (
+            [
+                TextColumn("[bold]{task.description}"),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TimeElapsedColumn(),
+                TimeRemainingColumn(),
+            ]
+            if total is not None
+            else [SpinnerColumn(), TextColumn("{task.description}"), TimeElapsedColumn()]
+        )
         with Progress(*columns, console=self.console, transient=False) as progress:
             yield _Bar(progress, progress.add_task(description, total=total, completed=completed))

@@ -17,33 +17,61 @@ from typing import Any
 
 from framework.core.errors import ConfigError
 
-LISTEN_EXPECTED = ("expected tcp://HOST:PORT (a stand-in cannot serve tcps: libqi-python cannot set "
-                   "a certificate)")
+LISTEN_EXPECTED = (
+    "expected tcp://HOST:PORT (a stand-in cannot serve tcps: libqi-python cannot set a certificate)"
+)
 
 
 def register(subparsers: Any) -> None:
-    p = subparsers.add_parser("robot", help="robot tools (a stand-in Pepper for runs without the robot)",
-                              description="Robot tools.")
+    p = subparsers.add_parser(
+        "robot", help="robot tools (a stand-in Pepper for runs without the robot)", description="Robot tools."
+    )
     sub = p.add_subparsers(dest="robot_command", metavar="COMMAND")
     s = sub.add_parser(
-        "serve", help="host a stand-in Pepper driven by the simulated user",
+        "serve",
+        help="host a stand-in Pepper driven by the simulated user",
         description="Host stand-in NAOqi services (the ones the NAOqi backend uses, with NAOqi's method "
-                    "names and signatures) over real libqi, driven by the simulated user: what the robot "
-                    "is told to say, and how, reaches the simulated user, whose reactions come back as "
-                    "ALMemory events. Run a script on it with: hri run SCRIPT --robot "
-                    "naoqi+tcp://HOST:PORT --speed X (the same X).")
-    s.add_argument("--listen", default="tcp://127.0.0.1:0", metavar="URL",
-                   help="where to listen (default tcp://127.0.0.1:0: a free port, printed on the ready line)")
+        "names and signatures) over real libqi, driven by the simulated user: what the robot "
+        "is told to say, and how, reaches the simulated user, whose reactions come back as "
+        "ALMemory events. Run a script on it with: hri run SCRIPT --robot "
+        "naoqi+tcp://HOST:PORT --speed X (the same X).",
+    )
+    s.add_argument(
+        "--listen",
+        default="tcp://127.0.0.1:0",
+        metavar="URL",
+        help="where to listen (default tcp://127.0.0.1:0: a free port, printed on the ready line)",
+    )
     s.add_argument("--persona", default="talkative", metavar="P", help="simulated user's persona")
-    s.add_argument("--individual", type=int, default=None, metavar="SEED",
-                   help="sample an individual around the persona with this seed")
+    s.add_argument(
+        "--individual",
+        type=int,
+        default=None,
+        metavar="SEED",
+        help="sample an individual around the persona with this seed",
+    )
     s.add_argument("--seed", type=int, default=0, help="seed of the simulated user (default 0)")
-    s.add_argument("--speed", type=float, default=1.0, metavar="X",
-                   help="run X times faster than real time; give the run the same --speed (default 1)")
-    s.add_argument("--record", type=Path, default=None, metavar="FILE",
-                   help="append every NAOqi call received to FILE as JSON Lines")
-    s.add_argument("--omit", action="append", default=[], metavar="SERVICE",
-                   help="do not host SERVICE, like a robot that lacks it (repeatable)")
+    s.add_argument(
+        "--speed",
+        type=float,
+        default=1.0,
+        metavar="X",
+        help="run X times faster than real time; give the run the same --speed (default 1)",
+    )
+    s.add_argument(
+        "--record",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="append every NAOqi call received to FILE as JSON Lines",
+    )
+    s.add_argument(
+        "--omit",
+        action="append",
+        default=[],
+        metavar="SERVICE",
+        help="do not host SERVICE, like a robot that lacks it (repeatable)",
+    )
     s.set_defaults(func=serve)
     p.set_defaults(func=_need_command, _parser=p)
 
@@ -74,23 +102,29 @@ def serve(args: argparse.Namespace) -> int:
     driver = SimulatedPersonDriver(args.persona, args.individual, args.seed)  # a bad persona fails here
     robot = StandInRobot(driver, speed=args.speed, record=args.record, omit=tuple(args.omit))
     stopped: list[int] = []  # the handler only appends: no lock that the interrupted code may hold
-    previous = {sig: signal.signal(sig, lambda signum, _frame: stopped.append(signum))
-                for sig in (signal.SIGINT, signal.SIGTERM)}
+    previous = {
+        sig: signal.signal(sig, lambda signum, _frame: stopped.append(signum))
+        for sig in (signal.SIGINT, signal.SIGTERM)
+    }
     try:
         try:
             url = robot.start(listen)
         except RuntimeError as exc:  # libqi: address in use, cannot resolve, ...
             raise ConfigError(f"--listen {listen!r}: cannot listen there ({one_line(str(exc))})") from None
         endpoint = url.split("://", 1)[1]
-        print(f"ready: stand-in Pepper listening on {url} (persona {args.persona}, seed {args.seed}, "
-              f"speed {args.speed:g}); run with --robot naoqi+tcp://{endpoint} --speed {args.speed:g}",
-              flush=True)
+        print(
+            f"ready: stand-in Pepper listening on {url} (persona {args.persona}, seed {args.seed}, "
+            f"speed {args.speed:g}); run with --robot naoqi+tcp://{endpoint} --speed {args.speed:g}",
+            flush=True,
+        )
         while not stopped:  # the services run on libqi's threads; a signal ends the sleep at once
             time.sleep(0.5)
     finally:
         robot.stop()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-    print(f"stand-in stopped: {len(robot.calls)} NAOqi calls, {len(robot.questions)} questions answered",
-          flush=True)
+    print(
+        f"stand-in stopped: {len(robot.calls)} NAOqi calls, {len(robot.questions)} questions answered",
+        flush=True,
+    )
     return 0

@@ -11,10 +11,12 @@ from framework.cli.console import make_console
 
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser(
-        "rules", help="list a persona's expert-system rules",
+        "rules",
+        help="list a persona's expert-system rules",
         description="List the rules of a persona's rule file (simulator/rules/PERSONA.rules) in "
-                    "evaluation order: priority, name, conditions and conclusion, line. The file is "
-                    "checked first; problems are reported as FILE:LINE:COL.")
+        "evaluation order: priority, name, conditions and conclusion, line. The file is "
+        "checked first; problems are reported as FILE:LINE:COL.",
+    )
     p.add_argument("persona", metavar="PERSONA", help="persona name, or a .rules file")
     p.add_argument("--plain", action="store_true", help="one rule per line, no table")
     p.set_defaults(func=run)

@@ -36,11 +36,17 @@ def _cmd(args: argparse.Namespace) -> int:
 
 
 def register(subparsers: Any) -> None:
-    p = subparsers.add_parser("schema", help="print the JSON Schema of activity scripts (editor "
-                                             "autocompletion)",
-                              description=plain_help(__doc__),
-                              formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--actions", action="append", metavar="MODULE",
-                   help="import a module or .py file that registers custom actions (repeatable)")
+    p = subparsers.add_parser(
+        "schema",
+        help="print the JSON Schema of activity scripts (editor autocompletion)",
+        description=plain_help(__doc__),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "--actions",
+        action="append",
+        metavar="MODULE",
+        help="import a module or .py file that registers custom actions (repeatable)",
+    )
     p.add_argument("-o", "--out", metavar="FILE", help="write the schema to FILE instead of stdout")
     p.set_defaults(func=_cmd)

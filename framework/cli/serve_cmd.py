@@ -52,8 +52,13 @@ def register(subparsers: Any) -> None:
         help="user model file (hri train); required by the mpc module",
     )
     d.add_argument("--trust-model", action="store_true", help=_trust_help())
-    d.add_argument("--horizon", type=int, default=None, metavar="H",
-                   help="MPC prediction horizon (default: the module's, 1 for mpc)")
+    d.add_argument(
+        "--horizon",
+        type=int,
+        default=None,
+        metavar="H",
+        help="MPC prediction horizon (default: the module's, 1 for mpc)",
+    )
     d.add_argument(
         "--module",
         default="mpc",
@@ -82,22 +87,51 @@ def register(subparsers: Any) -> None:
         metavar="N",
         help=f"replies remembered per client for answering retries (default {ServiceLimits.cache_size})",
     )
-    d.add_argument("--max-clients", type=int, default=ServiceLimits.max_clients, metavar="N",
-                   help=f"clients (robots) kept at once (default {ServiceLimits.max_clients})")
-    d.add_argument("--client-idle", type=float, default=ServiceLimits.client_idle_s, metavar="S",
-                   help="forget a client idle for S seconds, and let another run take its id "
-                        f"(default {ServiceLimits.client_idle_s:g})")
-    d.add_argument("--client-queue", type=int, default=ServiceLimits.client_queue, metavar="N",
-                   help="requests waiting per client; more are dropped "
-                        f"(default {ServiceLimits.client_queue})")
-    d.add_argument("--client-rate", type=float, default=ServiceLimits.client_rate, metavar="R",
-                   help="requests per second per client, in bursts of --client-burst; more are dropped "
-                        "(default 0: no rate limit)")
-    d.add_argument("--client-burst", type=int, default=ServiceLimits.client_burst, metavar="N",
-                   help=f"burst of the per-client rate limit (default {ServiceLimits.client_burst})")
-    d.add_argument("--decision-deadline", type=float, default=ServiceLimits.decision_deadline_s, metavar="S",
-                   help="answer a decision that takes longer than S wall seconds with an error (the robot "
-                        f"falls back locally; default {ServiceLimits.decision_deadline_s:g})")
+    d.add_argument(
+        "--max-clients",
+        type=int,
+        default=ServiceLimits.max_clients,
+        metavar="N",
+        help=f"clients (robots) kept at once (default {ServiceLimits.max_clients})",
+    )
+    d.add_argument(
+        "--client-idle",
+        type=float,
+        default=ServiceLimits.client_idle_s,
+        metavar="S",
+        help="forget a client idle for S seconds, and let another run take its id "
+        f"(default {ServiceLimits.client_idle_s:g})",
+    )
+    d.add_argument(
+        "--client-queue",
+        type=int,
+        default=ServiceLimits.client_queue,
+        metavar="N",
+        help=f"requests waiting per client; more are dropped (default {ServiceLimits.client_queue})",
+    )
+    d.add_argument(
+        "--client-rate",
+        type=float,
+        default=ServiceLimits.client_rate,
+        metavar="R",
+        help="requests per second per client, in bursts of --client-burst; more are dropped "
+        "(default 0: no rate limit)",
+    )
+    d.add_argument(
+        "--client-burst",
+        type=int,
+        default=ServiceLimits.client_burst,
+        metavar="N",
+        help=f"burst of the per-client rate limit (default {ServiceLimits.client_burst})",
+    )
+    d.add_argument(
+        "--decision-deadline",
+        type=float,
+        default=ServiceLimits.decision_deadline_s,
+        metavar="S",
+        help="answer a decision that takes longer than S wall seconds with an error (the robot "
+        f"falls back locally; default {ServiceLimits.decision_deadline_s:g})",
+    )
     d.add_argument(
         "--stats", type=Path, default=None, metavar="FILE", help="write the counters as JSON on exit"
     )
@@ -108,7 +142,6 @@ def register(subparsers: Any) -> None:
 def _need_service(args: argparse.Namespace) -> int:
     args._parser.print_help(sys.stderr)
     return 2
-
 
 
 def serve_decision(args: argparse.Namespace) -> int:
@@ -139,10 +172,15 @@ def serve_decision(args: argparse.Namespace) -> int:
     try:
         limits.check()
     except ConfigError as exc:
-        flags = {"max_clients": "--max-clients", "client_idle_s": "--client-idle",
-                 "client_queue": "--client-queue", "client_rate": "--client-rate",
-                 "client_burst": "--client-burst", "cache_size": "--cache-size",
-                 "decision_deadline_s": "--decision-deadline"}
+        flags = {
+            "max_clients": "--max-clients",
+            "client_idle_s": "--client-idle",
+            "client_queue": "--client-queue",
+            "client_rate": "--client-rate",
+            "client_burst": "--client-burst",
+            "cache_size": "--cache-size",
+            "decision_deadline_s": "--decision-deadline",
+        }
         text = str(exc)
         for name, flag in flags.items():
             text = text.replace(f" {name} ", f" {flag} ")

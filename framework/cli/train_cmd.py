@@ -30,25 +30,40 @@ if TYPE_CHECKING:
 
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser(
-        "train", help="train a user model on a dataset and evaluate it",
+        "train",
+        help="train a user model on a dataset and evaluate it",
         description="Train user model NAME on 75% of a dataset (CSV from 'hri generate'), print "
-                    "held-out accuracy, macro and per-class F1 and the confusion matrix, and write "
-                    "the model file.")
+        "held-out accuracy, macro and per-class F1 and the confusion matrix, and write "
+        "the model file.",
+    )
     p.add_argument("--data", type=Path, required=True, metavar="FILE", help="dataset CSV")
-    p.add_argument("--model", required=True, metavar="NAME",
-                   help=f"user model ({', '.join(entry_point_names(USER_MODELS_GROUP))}, or a plug-in)")
-    p.add_argument("--outliers", default="none", metavar="METHOD",
-                   help=f"outlier removal before training: {', '.join(OUTLIER_NAMES)} (default none)")
+    p.add_argument(
+        "--model",
+        required=True,
+        metavar="NAME",
+        help=f"user model ({', '.join(entry_point_names(USER_MODELS_GROUP))}, or a plug-in)",
+    )
+    p.add_argument(
+        "--outliers",
+        default="none",
+        metavar="METHOD",
+        help=f"outlier removal before training: {', '.join(OUTLIER_NAMES)} (default none)",
+    )
     p.add_argument("--out", type=Path, required=True, metavar="FILE", help="model file to write")
     p.add_argument("--seed", type=int, default=0, help="seed of the split and the model (default 0)")
-    p.add_argument("--param", action="append", default=[], metavar="K=V",
-                   help="hyper-parameter override, e.g. n_estimators=100 (repeatable; V parsed as JSON)")
-    p.add_argument("--all-data", action="store_true",
-                   help="train on every row (no held-out split, no metrics)")
+    p.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="K=V",
+        help="hyper-parameter override, e.g. n_estimators=100 (repeatable; V parsed as JSON)",
+    )
+    p.add_argument(
+        "--all-data", action="store_true", help="train on every row (no held-out split, no metrics)"
+    )
     p.add_argument("--json", action="store_true", help="print the metrics as JSON instead of a table")
     p.add_argument("--no-progress", action="store_true", help="no progress display")
     p.set_defaults(func=run)
-
 
 
 def run(args: argparse.Namespace) -> int:
@@ -64,9 +79,16 @@ def run(args: argparse.Namespace) -> int:
     err = make_console(stderr=True)
     ds = read_dataset(args.data)
     try:
-        result = train_model(ds, args.model, params, outliers=args.outliers, seed=args.seed,
-                             test_size=None if args.all_data else 0.25, source=str(args.data.resolve()),
-                             reporter=RichReporter(err, enabled=not args.no_progress and not args.json))
+        result = train_model(
+            ds,
+            args.model,
+            params,
+            outliers=args.outliers,
+            seed=args.seed,
+            test_size=None if args.all_data else 0.25,
+            source=str(args.data.resolve()),
+            reporter=RichReporter(err, enabled=not args.no_progress and not args.json),
+        )
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"cannot train {args.model!r} with {params}: {exc}") from None
     save_model(result.model, args.out, result.metadata)
@@ -75,10 +97,12 @@ def run(args: argparse.Namespace) -> int:
         shown = {k: v for k, v in meta.items() if k not in ("transition", "level")}
         print(json.dumps({"model": args.model, "out": str(args.out), **shown}, sort_keys=True))
         return 0
-    console.print(f"{args.model}: trained on {meta['train_rows']} rows "
-                  f"({meta['outliers_removed']} outliers removed by {args.outliers}) "
-                  f"in {meta['train_seconds']:.1f} s; held out {meta['test_rows']} rows of "
-                  f"{meta['simulations']} simulations (split by simulation)")
+    console.print(
+        f"{args.model}: trained on {meta['train_rows']} rows "
+        f"({meta['outliers_removed']} outliers removed by {args.outliers}) "
+        f"in {meta['train_seconds']:.1f} s; held out {meta['test_rows']} rows of "
+        f"{meta['simulations']} simulations (split by simulation)"
+    )
     if result.metrics is not None:
         console.print(metrics_table(result.metrics, title=f"{args.model} on the held-out 25%"))
     console.print(f"wrote {args.out}")
@@ -98,6 +122,5 @@ def metrics_table(metrics: Metrics, title: str = "held-out metrics") -> Table:
     table.add_column("F1", justify="right")
     for lab, row in zip(LABELS, metrics.confusion, strict=True):
         table.add_row(lab, *[str(v) for v in row], f"{metrics.f1[lab]:.3f}")
-    table.caption = (f"{metrics.n} rows  accuracy {metrics.accuracy:.3f}  "
-                     f"macro F1 {metrics.macro_f1:.3f}")
+    table.caption = f"{metrics.n} rows  accuracy {metrics.accuracy:.3f}  macro F1 {metrics.macro_f1:.3f}"
     return table

@@ -45,11 +45,18 @@ def _cmd(args: argparse.Namespace) -> int:
 
 
 def register(subparsers: Any) -> None:
-    p = subparsers.add_parser("validate", help="check activity scripts (syntax, actions, events, variables)",
-                              description=plain_help(__doc__),
-                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = subparsers.add_parser(
+        "validate",
+        help="check activity scripts (syntax, actions, events, variables)",
+        description=plain_help(__doc__),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("files", nargs="+", metavar="FILE", help="activity script(s) to check")
-    p.add_argument("--actions", action="append", metavar="MODULE",
-                   help="import a module or .py file that registers custom actions (repeatable)")
+    p.add_argument(
+        "--actions",
+        action="append",
+        metavar="MODULE",
+        help="import a module or .py file that registers custom actions (repeatable)",
+    )
     p.add_argument("--tree", action="store_true", help="print each valid script as a tree")
     p.set_defaults(func=_cmd)

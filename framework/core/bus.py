@@ -54,8 +54,7 @@ class OverflowPolicy(StrEnum):
 class Subscription:
     """A bounded queue of messages whose topics match ``pattern``."""
 
-    def __init__(self, bus: EventBus, pattern: str, name: str, maxsize: int,
-                 policy: OverflowPolicy) -> None:
+    def __init__(self, bus: EventBus, pattern: str, name: str, maxsize: int, policy: OverflowPolicy) -> None:
         if maxsize < 1:
             raise ValueError("maxsize must be at least 1")
         self.bus = bus
@@ -160,8 +159,9 @@ class Subscription:
 class EventBus:
     """Publish/subscribe on hierarchical topics; see the module docs for the guarantees."""
 
-    def __init__(self, clock: Clock | None = None, transport: Transport | None = None,
-                 origin: str = "local") -> None:
+    def __init__(
+        self, clock: Clock | None = None, transport: Transport | None = None, origin: str = "local"
+    ) -> None:
         # Without an explicit clock, stamp messages with the running loop's time: under a
         # VirtualClock's loop that is virtual time, under asyncio.run it is wall time.
         self.clock: Clock = clock or WallClock()
@@ -205,27 +205,41 @@ class EventBus:
         await self.stop()
 
     # -- subscribing
-    def subscribe(self, pattern: str, *, name: str | None = None, maxsize: int = 1024,
-                  policy: OverflowPolicy | str = OverflowPolicy.DROP_OLDEST) -> Subscription:
+    def subscribe(
+        self,
+        pattern: str,
+        *,
+        name: str | None = None,
+        maxsize: int = 1024,
+        policy: OverflowPolicy | str = OverflowPolicy.DROP_OLDEST,
+    ) -> Subscription:
         """A new :class:`Subscription` to every topic matching ``pattern``."""
         validate_pattern(pattern)
         self._n_names += 1
-        sub = Subscription(self, pattern, name or f"sub{self._n_names}:{pattern}", maxsize,
-                           OverflowPolicy(policy))
+        sub = Subscription(
+            self, pattern, name or f"sub{self._n_names}:{pattern}", maxsize, OverflowPolicy(policy)
+        )
         self._subs.append(sub)
         self._routes.clear()
         if self._started:
             self._spawn(self.transport.add_subscription(pattern))
         return sub
 
-    def on(self, pattern: str, handler: Handler, *, name: str | None = None,
-           maxsize: int = 1024,
-           policy: OverflowPolicy | str = OverflowPolicy.DROP_OLDEST) -> Subscription:
+    def on(
+        self,
+        pattern: str,
+        handler: Handler,
+        *,
+        name: str | None = None,
+        maxsize: int = 1024,
+        policy: OverflowPolicy | str = OverflowPolicy.DROP_OLDEST,
+    ) -> Subscription:
         """Run ``handler(message)`` (sync or async) for every matching message, in order."""
         hname = name or getattr(handler, "__qualname__", repr(handler))
         sub = self.subscribe(pattern, name=hname, maxsize=maxsize, policy=policy)
-        task = asyncio.get_running_loop().create_task(self._run_handler(sub, handler),
-                                                      name=f"bus-handler:{hname}")
+        task = asyncio.get_running_loop().create_task(
+            self._run_handler(sub, handler), name=f"bus-handler:{hname}"
+        )
         self._handler_tasks[sub] = task
         return sub
 
@@ -241,8 +255,7 @@ class EventBus:
             task.cancel()
 
     async def _run_handler(self, sub: Subscription, handler: Handler) -> None:
-        is_async = inspect.iscoroutinefunction(handler) or inspect.iscoroutinefunction(
-            type(handler).__call__)
+        is_async = inspect.iscoroutinefunction(handler) or inspect.iscoroutinefunction(type(handler).__call__)
         while True:
             message = await sub.get()
             try:
@@ -254,9 +267,13 @@ class EventBus:
             except Exception as exc:  # noqa: BLE001 - isolation is the point
                 log.exception("subscriber %s failed on %s", sub.name, message.topic)
                 if not isinstance(message.event, ErrorEvent):
-                    self.publish_nowait(ErrorEvent(source=sub.name,
-                                                   message=f"{type(exc).__name__}: {exc}",
-                                                   topic_of_event=message.topic))
+                    self.publish_nowait(
+                        ErrorEvent(
+                            source=sub.name,
+                            message=f"{type(exc).__name__}: {exc}",
+                            topic_of_event=message.topic,
+                        )
+                    )
 
     # -- publishing
     def _route(self, topic: str) -> tuple[Subscription, ...]:
@@ -304,8 +321,7 @@ class EventBus:
     def _overflowed(self, sub: Subscription) -> None:
         n = sub.dropped
         if n & (n - 1) == 0 or n % 1000 == 0:  # 1, 2, 4, 8, ... and every 1000th
-            log.warning("subscriber %s overflowed: %d messages dropped (%s)", sub.name, n,
-                        sub.policy.value)
+            log.warning("subscriber %s overflowed: %d messages dropped (%s)", sub.name, n, sub.policy.value)
         if n in (1, 10, 100) or n % 1000 == 0:
             ev = OverflowEvent(subscriber=sub.name, dropped=n, policy=sub.policy.value)
             if not matches(sub.pattern, ev.topic):
@@ -323,8 +339,10 @@ class EventBus:
 
     def stats(self) -> dict[str, Any]:
         """Per-subscriber counters: received, dropped, queued."""
-        return {s.name: {"pattern": s.pattern, "received": s.received, "dropped": s.dropped,
-                         "queued": len(s)} for s in self._subs}
+        return {
+            s.name: {"pattern": s.pattern, "received": s.received, "dropped": s.dropped, "queued": len(s)}
+            for s in self._subs
+        }
 
 
 def _current_task() -> asyncio.Task[Any] | None:

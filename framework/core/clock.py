@@ -44,8 +44,7 @@ class Clock(ABC):
     def run(self, main: Coroutine[Any, Any, T]) -> T:
         """Run ``main`` to completion on a fresh event loop in this clock's time."""
 
-    async def wait_for(self, aw: Coroutine[Any, Any, T] | asyncio.Future[T],
-                       seconds: float | None) -> T:
+    async def wait_for(self, aw: Coroutine[Any, Any, T] | asyncio.Future[T], seconds: float | None) -> T:
         """Await ``aw``; raise :class:`TimeoutError` after ``seconds`` of clock time."""
         async with self.timeout(seconds):
             return await aw

@@ -102,8 +102,7 @@ class Event:
         cls = type(self)
         names = _TOPIC_FIELDS.get(cls)
         if names is None:
-            names = _TOPIC_FIELDS[cls] = tuple(
-                f for _, f, _, _ in string.Formatter().parse(cls.TOPIC) if f)
+            names = _TOPIC_FIELDS[cls] = tuple(f for _, f, _, _ in string.Formatter().parse(cls.TOPIC) if f)
         if not names:
             return cls.TOPIC
         return cls.TOPIC.format_map({n: getattr(self, n) for n in names})
@@ -394,8 +393,16 @@ class LogMessage(Event):
 
 # --------------------------------------------------------------------------- operator console
 #: The commands an :class:`OperatorCommand` records.
-OPERATOR_COMMANDS: tuple[str, ...] = ("pause", "resume", "autonomy", "say", "action", "stop",
-                                      "take_control", "release_control")
+OPERATOR_COMMANDS: tuple[str, ...] = (
+    "pause",
+    "resume",
+    "autonomy",
+    "say",
+    "action",
+    "stop",
+    "take_control",
+    "release_control",
+)
 #: How a decision proposal was settled (:attr:`OperatorDecision.verdict`).
 OPERATOR_VERDICTS: tuple[str, ...] = ("auto", "approved", "replaced", "chosen", "timeout")
 
@@ -535,7 +542,8 @@ class Message:
         version = d.get("v")
         if version != EVENT_SCHEMA_VERSION:
             raise EventError(
-                f"event schema version {version!r} is not supported (expected {EVENT_SCHEMA_VERSION})")
+                f"event schema version {version!r} is not supported (expected {EVENT_SCHEMA_VERSION})"
+            )
         type_name = d.get("type")
         event_cls = EVENT_TYPES.find(type_name) if isinstance(type_name, str) else None
         if event_cls is None:
@@ -545,8 +553,13 @@ class Message:
             raise EventError("envelope field 'data' must be an object")
         ev = event_cls.from_dict(data)
         try:
-            return cls(topic=str(d.get("topic") or ev.topic), event=ev, time=float(d.get("t", 0.0)),
-                       seq=int(d.get("seq", 0)), origin=str(d.get("origin", "")))
+            return cls(
+                topic=str(d.get("topic") or ev.topic),
+                event=ev,
+                time=float(d.get("t", 0.0)),
+                seq=int(d.get("seq", 0)),
+                origin=str(d.get("origin", "")),
+            )
         except (TypeError, ValueError) as exc:
             raise EventError(f"bad envelope: {exc}") from None
 

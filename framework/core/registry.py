@@ -77,8 +77,11 @@ class Plugin:
 
 def _keyword_defaults(init: Callable[..., Any]) -> dict[str, Any]:
     params = list(inspect.signature(init).parameters.values())[1:]  # without self
-    return {p.name: p.default for p in params
-            if p.kind in (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)}
+    return {
+        p.name: p.default
+        for p in params
+        if p.kind in (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
+    }
 
 
 def _type_problem(default: Any, value: Any) -> str | None:
@@ -86,9 +89,14 @@ def _type_problem(default: Any, value: Any) -> str | None:
     if default is None or default is REQUIRED or value is None:
         return None
     checks: tuple[tuple[type, tuple[type, ...], str], ...] = (
-        (bool, (bool,), "true or false"), (int, (int,), "an integer"),
-        (float, (int, float), "a number"), (str, (str,), "a string"),
-        (tuple, (list, tuple), "a list"), (list, (list, tuple), "a list"), (dict, (dict,), "a mapping"))
+        (bool, (bool,), "true or false"),
+        (int, (int,), "an integer"),
+        (float, (int, float), "a number"),
+        (str, (str,), "a string"),
+        (tuple, (list, tuple), "a list"),
+        (list, (list, tuple), "a list"),
+        (dict, (dict,), "a mapping"),
+    )
     for kind, accepted, what in checks:
         if isinstance(default, kind):
             ok = isinstance(value, accepted) and not (kind is not bool and isinstance(value, bool))
@@ -125,8 +133,10 @@ class Registry(Generic[T]):
         if not name or not isinstance(name, str):
             raise ConfigError(f"{self.kind} name must be a non-empty string")
         if name in self._items and self._items[name] is not item and not replace:
-            raise ConfigError(f"{self.kind} {name!r} of {_origin(item)} is already registered "
-                              f"by {_origin(self._items[name])}")
+            raise ConfigError(
+                f"{self.kind} {name!r} of {_origin(item)} is already registered "
+                f"by {_origin(self._items[name])}"
+            )
         self._items[name] = item
         return item
 
@@ -149,11 +159,18 @@ class Registry(Generic[T]):
             return self._items[name]
         except KeyError:
             known = self.names()
-            raise ConfigError(f"unknown {self.kind} {name!r}{did_you_mean(name, known)} "
-                              f"(available: {', '.join(known) or 'none'})") from None
+            raise ConfigError(
+                f"unknown {self.kind} {name!r}{did_you_mean(name, known)} "
+                f"(available: {', '.join(known) or 'none'})"
+            ) from None
 
-    def build(self, name: str, options: Mapping[str, Any] | None = None, *,
-              provided: Mapping[str, Any] | None = None) -> Any:
+    def build(
+        self,
+        name: str,
+        options: Mapping[str, Any] | None = None,
+        *,
+        provided: Mapping[str, Any] | None = None,
+    ) -> Any:
         """Build plug-in ``name``: its :attr:`Plugin.defaults`, then the ``provided`` values the
         framework offers (seed, bus, clock, ...) for the options it declares, then the user's
         ``options``. An option it does not declare, a value of the wrong type or a missing
@@ -165,8 +182,9 @@ class Registry(Generic[T]):
         for key, value in options.items():
             if key not in defaults:
                 takes = ", ".join(sorted(defaults)) or "none"
-                raise ConfigError(f"{what} does not take option {key!r}{did_you_mean(key, defaults)} "
-                                  f"(it takes: {takes})")
+                raise ConfigError(
+                    f"{what} does not take option {key!r}{did_you_mean(key, defaults)} (it takes: {takes})"
+                )
             expected = _type_problem(defaults[key], value)
             if expected:
                 raise ConfigError(f"{what}: option {key!r} must be {expected} (got {value!r})")
@@ -233,8 +251,8 @@ class Registry(Generic[T]):
                 obj = ep.load()
             except Exception as exc:  # noqa: BLE001 - report the plugin, not a traceback
                 raise ConfigError(
-                    f"cannot load {self.kind} plugin {ep.name!r} ({ep.value}): "
-                    f"{type(exc).__name__}: {exc}") from None
+                    f"cannot load {self.kind} plugin {ep.name!r} ({ep.value}): {type(exc).__name__}: {exc}"
+                ) from None
             if ":" in ep.value and ep.name not in self._items:
                 self.register(ep.name, cast(T, obj))
 
@@ -267,8 +285,8 @@ def load_module(spec: str) -> None:
     except ModuleNotFoundError as exc:
         raise ConfigError(f"cannot import plugin module {spec!r}: {exc}") from None
     except SyntaxError as exc:
-        raise ConfigError(f"{exc.filename}:{exc.lineno}:{exc.offset or 1}: syntax error in "
-                          f"plugin module: {exc.msg}") from None
+        raise ConfigError(
+            f"{exc.filename}:{exc.lineno}:{exc.offset or 1}: syntax error in plugin module: {exc.msg}"
+        ) from None
     except Exception as exc:  # noqa: BLE001
-        raise ConfigError(f"plugin module {spec!r} failed to import: "
-                          f"{type(exc).__name__}: {exc}") from None
+        raise ConfigError(f"plugin module {spec!r} failed to import: {type(exc).__name__}: {exc}") from None

@@ -27,8 +27,9 @@ class Reporter(Protocol):
     def message(self, text: str) -> None:
         """A one-line message to the user (what is happening, where a file went)."""
 
-    def task(self, description: str, total: int | None = None,
-             completed: int = 0) -> AbstractContextManager[Task]:
+    def task(
+        self, description: str, total: int | None = None, completed: int = 0
+    ) -> AbstractContextManager[Task]:
         """A task of ``total`` units (None: of unknown length), ``completed`` of them done."""
 
 

@@ -84,15 +84,23 @@ class _BoundedLoader(yaml.SafeLoader):
             if self._aliases > MAX_ALIASES:
                 mark = self.peek_event().start_mark  # type: ignore[no-untyped-call]
                 raise _Abort(
-                    Problem(self._file, mark.line + 1, mark.column + 1,
-                            f"too many aliases (more than {MAX_ALIASES}); refusing to expand")
+                    Problem(
+                        self._file,
+                        mark.line + 1,
+                        mark.column + 1,
+                        f"too many aliases (more than {MAX_ALIASES}); refusing to expand",
+                    )
                 )
         self._depth += 1
         if self._depth > MAX_DEPTH:
             mark = self.peek_event().start_mark  # type: ignore[no-untyped-call]
             raise _Abort(
-                Problem(self._file, mark.line + 1, mark.column + 1,
-                        f"document nested deeper than {MAX_DEPTH} levels")
+                Problem(
+                    self._file,
+                    mark.line + 1,
+                    mark.column + 1,
+                    f"document nested deeper than {MAX_DEPTH} levels",
+                )
             )
         try:
             return super().compose_node(parent, index)
@@ -120,15 +128,21 @@ class _Builder:
         self.nodes += 1
         if self.nodes > MAX_NODES:
             line, col = _pos(node)
-            raise _Abort(Problem(self.out.file, line, col,
-                                 f"document expands to more than {MAX_NODES} nodes"))
+            raise _Abort(
+                Problem(self.out.file, line, col, f"document expands to more than {MAX_NODES} nodes")
+            )
         self.out.positions[path] = _pos(node)
         if node.tag not in _PLAIN_TAGS:
             line, col = _pos(node)
-            self.problems.append(Problem(
-                self.out.file, line, col,
-                f"YAML tag {node.tag!r} is not allowed: scripts are data, "
-                "tags that construct objects are refused"))
+            self.problems.append(
+                Problem(
+                    self.out.file,
+                    line,
+                    col,
+                    f"YAML tag {node.tag!r} is not allowed: scripts are data, "
+                    "tags that construct objects are refused",
+                )
+            )
             return None
         if isinstance(node, ScalarNode):
             value = self.loader.construct_object(node)
@@ -142,21 +156,22 @@ class _Builder:
             for key_node, value_node in node.value:
                 if not isinstance(key_node, ScalarNode):
                     line, col = _pos(key_node)
-                    self.problems.append(Problem(self.out.file, line, col,
-                                                 "mapping keys must be plain scalars"))
+                    self.problems.append(
+                        Problem(self.out.file, line, col, "mapping keys must be plain scalars")
+                    )
                     continue
                 if key_node.tag == "tag:yaml.org,2002:merge":
                     line, col = _pos(key_node)
-                    self.problems.append(Problem(self.out.file, line, col,
-                                                 "merge keys ('<<') are not supported"))
+                    self.problems.append(
+                        Problem(self.out.file, line, col, "merge keys ('<<') are not supported")
+                    )
                     continue
                 key = self.loader.construct_object(key_node)
                 if not isinstance(key, str | int | float | bool) and key is not None:
                     key = str(key)
                 if key in result:
                     line, col = _pos(key_node)
-                    self.problems.append(Problem(self.out.file, line, col,
-                                                 f"duplicate key {key!r}"))
+                    self.problems.append(Problem(self.out.file, line, col, f"duplicate key {key!r}"))
                     continue
                 child_path = (*path, key)
                 self.out.key_positions[child_path] = _pos(key_node)
@@ -205,8 +220,7 @@ def load_yaml_text(text: str, file: str = "<string>") -> LoadedYaml:
     """Load YAML text safely; raise :class:`ValidationError` with positions on any problem."""
     out = LoadedYaml(file=file, data=None)
     if len(text.encode("utf-8", errors="replace")) > MAX_FILE_BYTES:
-        raise ValidationError([Problem(file, 1, 1,
-                                       f"file is larger than {MAX_FILE_BYTES // 1024} KiB")])
+        raise ValidationError([Problem(file, 1, 1, f"file is larger than {MAX_FILE_BYTES // 1024} KiB")])
     loader = _BoundedLoader(text, file)
     try:
         node = loader.get_single_node()
@@ -215,9 +229,14 @@ def load_yaml_text(text: str, file: str = "<string>") -> LoadedYaml:
         memo: dict[int, int] = {}
         if _expanded_size(node, memo) > MAX_NODES:
             line, col = _pos(_where_limit_crossed(node, memo, MAX_NODES))
-            raise _Abort(Problem(file, line, col,
-                                 f"document expands to more than {MAX_NODES} nodes "
-                                 "(alias expansion); refusing to load"))
+            raise _Abort(
+                Problem(
+                    file,
+                    line,
+                    col,
+                    f"document expands to more than {MAX_NODES} nodes (alias expansion); refusing to load",
+                )
+            )
         builder = _Builder(loader, out)
         out.data = builder.build(node, ())
         if builder.problems:
@@ -247,8 +266,7 @@ def load_yaml(path: str | Path) -> LoadedYaml:
     except OSError as exc:
         raise ValidationError([Problem(name, 1, 1, f"cannot read file: {exc.strerror}")]) from None
     if size > MAX_FILE_BYTES:
-        raise ValidationError([Problem(name, 1, 1,
-                                       f"file is larger than {MAX_FILE_BYTES // 1024} KiB")])
+        raise ValidationError([Problem(name, 1, 1, f"file is larger than {MAX_FILE_BYTES // 1024} KiB")])
     try:
         text = p.read_text(encoding="utf-8")
     except UnicodeDecodeError as exc:

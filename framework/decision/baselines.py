@@ -39,8 +39,7 @@ class FixedPolicyDecision(DecisionModule):
     def __init__(self, actions: Sequence[str] = ("nothing",), seed: int | None = None) -> None:
         bad = [a for a in actions if a not in ADAPTIVE_ACTIONS]
         if not actions or bad:
-            raise ConfigError(f"fixed policy: unknown actions {bad} (known: "
-                              f"{', '.join(ADAPTIVE_ACTIONS)})")
+            raise ConfigError(f"fixed policy: unknown actions {bad} (known: {', '.join(ADAPTIVE_ACTIONS)})")
         self.actions = tuple(actions)
         self._i = 0
 

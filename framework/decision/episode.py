@@ -61,15 +61,26 @@ class Episode:
     decisions: list[DecisionRecord] = field(default_factory=list)
     _pending: list[DecisionRecord] = field(default_factory=list, repr=False)
 
-    def context(self, robot: ExpressiveState, candidates: Sequence[str] = ADAPTIVE_ACTIONS,
-                variables: Mapping[str, Any] | None = None) -> DecisionContext:
+    def context(
+        self,
+        robot: ExpressiveState,
+        candidates: Sequence[str] = ADAPTIVE_ACTIONS,
+        variables: Mapping[str, Any] | None = None,
+    ) -> DecisionContext:
         """The decision context now: the last round's observation and the robot's state (and,
         when the episode knows how many decisions the talk has, how many are left)."""
         total = self.decisions_per_talk
         left = None if total is None else max(1, total - len(self.decisions))
-        return DecisionContext(observation=self.observation or RoundObservation(), robot_state=robot,
-                               candidates=tuple(candidates), talk=self.talk, round=self.rounds,
-                               person=self.person, variables=dict(variables or {}), rounds_left=left)
+        return DecisionContext(
+            observation=self.observation or RoundObservation(),
+            robot_state=robot,
+            candidates=tuple(candidates),
+            talk=self.talk,
+            round=self.rounds,
+            person=self.person,
+            variables=dict(variables or {}),
+            rounds_left=left,
+        )
 
     def decided(self, context: DecisionContext, decision: Decision) -> DecisionRecord:
         """Record a decision taken in ``context``; it is scored when the next round ends."""
@@ -84,8 +95,12 @@ class Episode:
         scored, self._pending = self._pending, []
         for record in scored:
             ctx = record.context
-            feedback = Feedback(context=ctx, action=record.decision.action, after=observation,
-                                reward=float(self.reward(ctx.observation, observation)))
+            feedback = Feedback(
+                context=ctx,
+                action=record.decision.action,
+                after=observation,
+                reward=float(self.reward(ctx.observation, observation)),
+            )
             if self.judge is not None:
                 label = self.judge(feedback)
                 if label is not None:

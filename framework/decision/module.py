@@ -50,22 +50,29 @@ class DecisionContext:
         return state_vector(self.observation, self.robot_state)
 
     def to_dict(self) -> dict[str, Any]:
-        d = {"observation": self.observation.to_dict(),
-             "robot_state": self.robot_state.to_dict(),
-             "candidates": list(self.candidates), "talk": self.talk, "round": self.round,
-             "person": self.person}
+        d = {
+            "observation": self.observation.to_dict(),
+            "robot_state": self.robot_state.to_dict(),
+            "candidates": list(self.candidates),
+            "talk": self.talk,
+            "round": self.round,
+            "person": self.person,
+        }
         if self.rounds_left is not None:
             d["rounds_left"] = self.rounds_left
         return d
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> DecisionContext:
-        return cls(observation=RoundObservation.from_dict(d["observation"]),
-                   robot_state=ExpressiveState.from_dict(d["robot_state"]),
-                   candidates=tuple(d.get("candidates", ADAPTIVE_ACTIONS)),
-                   talk=int(d.get("talk", 0)), round=int(d.get("round", 0)),
-                   person=str(d.get("person", "")),
-                   rounds_left=None if d.get("rounds_left") is None else int(d["rounds_left"]))
+        return cls(
+            observation=RoundObservation.from_dict(d["observation"]),
+            robot_state=ExpressiveState.from_dict(d["robot_state"]),
+            candidates=tuple(d.get("candidates", ADAPTIVE_ACTIONS)),
+            talk=int(d.get("talk", 0)),
+            round=int(d.get("round", 0)),
+            person=str(d.get("person", "")),
+            rounds_left=None if d.get("rounds_left") is None else int(d["rounds_left"]),
+        )
 
 
 @dataclass(frozen=True)
@@ -79,14 +86,23 @@ class Decision:
     plan: tuple[str, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
-        return {"action": self.action, "scores": self.scores, "predicted": self.predicted,
-                "reason": self.reason, "plan": list(self.plan)}
+        return {
+            "action": self.action,
+            "scores": self.scores,
+            "predicted": self.predicted,
+            "reason": self.reason,
+            "plan": list(self.plan),
+        }
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Decision:
-        return cls(action=str(d["action"]), scores=dict(d.get("scores", {})),
-                   predicted=dict(d.get("predicted", {})), reason=str(d.get("reason", "")),
-                   plan=tuple(d.get("plan", ())))
+        return cls(
+            action=str(d["action"]),
+            scores=dict(d.get("scores", {})),
+            predicted=dict(d.get("predicted", {})),
+            reason=str(d.get("reason", "")),
+            plan=tuple(d.get("plan", ())),
+        )
 
 
 @dataclass(frozen=True)
@@ -112,7 +128,6 @@ class DecisionModule(Plugin, ABC):
 
     Construction does no work (scikit-learn style); :meth:`setup` loads models or connects.
     """
-
 
     async def setup(self) -> None:  # noqa: B027 - optional hook
         """Load models, connect to services; called once before the first decision."""

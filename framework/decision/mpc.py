@@ -161,8 +161,9 @@ class QualityCost:
     values: tuple[float, ...] = tuple(DEFAULT_LABEL_VALUES[lab] for lab in LABELS)
     needs_transition: bool = False
 
-    def __call__(self, proba: np.ndarray, states: np.ndarray, next_states: np.ndarray | None,
-                 reward: RewardFunction) -> np.ndarray:
+    def __call__(
+        self, proba: np.ndarray, states: np.ndarray, next_states: np.ndarray | None, reward: RewardFunction
+    ) -> np.ndarray:
         return np.asarray(proba @ np.asarray(self.values))
 
 
@@ -173,8 +174,9 @@ class ProbabilityCost:
     label: str = "good"
     needs_transition: bool = False
 
-    def __call__(self, proba: np.ndarray, states: np.ndarray, next_states: np.ndarray | None,
-                 reward: RewardFunction) -> np.ndarray:
+    def __call__(
+        self, proba: np.ndarray, states: np.ndarray, next_states: np.ndarray | None, reward: RewardFunction
+    ) -> np.ndarray:
         return np.asarray(proba[:, LABELS.index(self.label)])
 
 
@@ -184,8 +186,9 @@ class RewardCost:
 
     needs_transition: bool = True
 
-    def __call__(self, proba: np.ndarray, states: np.ndarray, next_states: np.ndarray | None,
-                 reward: RewardFunction) -> np.ndarray:
+    def __call__(
+        self, proba: np.ndarray, states: np.ndarray, next_states: np.ndarray | None, reward: RewardFunction
+    ) -> np.ndarray:
         if next_states is None:
             raise ConfigError("the 'reward' cost needs a transition model")
         return np.asarray(reward.from_vectors(states[:, SHARE_COLS], next_states[:, SHARE_COLS]))
@@ -219,16 +222,25 @@ class Plan:
 
     sequence: tuple[int, ...]
     value: float
-    first_scores: np.ndarray      # per candidate: best value of a kept sequence starting with it
-    first_proba: np.ndarray       # (k, 3): depth-1 predicted label probabilities
+    first_scores: np.ndarray  # per candidate: best value of a kept sequence starting with it
+    first_proba: np.ndarray  # (k, 3): depth-1 predicted label probabilities
     rows_scored: int
     model_calls: int
 
 
-def plan(model: UserModel | Predictor, state: np.ndarray, candidates: Sequence[str], *, horizon: int = 1,
-         cost: CostFunction | None = None, reward: RewardFunction = PAPER_REWARD,
-         transition: TransitionModel | None = None, discount: float = 0.9,
-         beam_width: int | None = 4, hold_user: bool = False) -> Plan:
+def plan(
+    model: UserModel | Predictor,
+    state: np.ndarray,
+    candidates: Sequence[str],
+    *,
+    horizon: int = 1,
+    cost: CostFunction | None = None,
+    reward: RewardFunction = PAPER_REWARD,
+    transition: TransitionModel | None = None,
+    discount: float = 0.9,
+    beam_width: int | None = 4,
+    hold_user: bool = False,
+) -> Plan:
     """Search action sequences of length ``horizon`` by the summed step costs of the predicted
     reaction labels (the ``labels`` objective; beam search, exhaustive if ``beam_width`` is
     None). Every depth is one batched ``predict_proba`` call over all expansions.
@@ -243,29 +255,35 @@ def plan(model: UserModel | Predictor, state: np.ndarray, candidates: Sequence[s
     if (needs_next or (horizon > 1 and not hold_user)) and transition is None:
         raise ConfigError("an MPC horizon above 1 (or the 'reward' cost) needs a transition model")
     states = np.asarray(state, dtype=np.float64).reshape(1, N_STATE)
-    seqs = np.zeros((1, 0), dtype=np.int64)        # candidate positions, not action indices
+    seqs = np.zeros((1, 0), dtype=np.int64)  # candidate positions, not action indices
     values = np.zeros(1)
     first_proba = np.zeros((k, len(LABELS)))
     rows, calls = 0, 0
     for depth in range(horizon):
         b = states.shape[0]
-        rep_states = np.repeat(states, k, axis=0)                      # (b*k, 37)
-        acts = np.tile(cand_idx, b)                                    # (b*k,)
+        rep_states = np.repeat(states, k, axis=0)  # (b*k, 37)
+        acts = np.tile(cand_idx, b)  # (b*k,)
         X = np.hstack([rep_states, acts[:, None].astype(np.float64)])  # the candidate matrix
-        proba = checked_proba(model.predict_proba(X), X.shape[0],      # ONE call per depth
-                              getattr(model, "name", "user model"))
+        proba = checked_proba(
+            model.predict_proba(X),
+            X.shape[0],  # ONE call per depth
+            getattr(model, "name", "user model"),
+        )
         rows += X.shape[0]
         calls += 1
         last = depth == horizon - 1
         if hold_user and not last:
             held = rep_states.copy()
             held[:, ROBOT_COLS] = apply_robot_actions(rep_states, acts)
-        nxt = transition.predict(rep_states, acts) if (transition is not None and
-                                                       (not last or needs_next)) else None
+        nxt = (
+            transition.predict(rep_states, acts)
+            if (transition is not None and (not last or needs_next))
+            else None
+        )
         step = cost(proba, rep_states, nxt, reward)
         if hold_user and not last:
             nxt = held
-        values = np.repeat(values, k) + (discount ** depth) * step
+        values = np.repeat(values, k) + (discount**depth) * step
         seqs = np.hstack([np.repeat(seqs, k, axis=0), np.tile(np.arange(k), b)[:, None]])
         if depth == 0:
             first_proba = proba
@@ -279,13 +297,23 @@ def plan(model: UserModel | Predictor, state: np.ndarray, candidates: Sequence[s
     first_scores = np.full(k, -np.inf)
     np.maximum.at(first_scores, seqs[:, 0], values)
     if horizon > 1:  # first actions pruned from the beam keep their immediate score
-        immediate = cost(first_proba, np.repeat(np.asarray(state).reshape(1, -1), k, axis=0),
-                         transition.predict(np.repeat(np.asarray(state).reshape(1, -1), k, axis=0),
-                                            cand_idx) if needs_next and transition else None,
-                         reward)
+        immediate = cost(
+            first_proba,
+            np.repeat(np.asarray(state).reshape(1, -1), k, axis=0),
+            transition.predict(np.repeat(np.asarray(state).reshape(1, -1), k, axis=0), cand_idx)
+            if needs_next and transition
+            else None,
+            reward,
+        )
         first_scores = np.where(np.isfinite(first_scores), first_scores, immediate)
-    return Plan(tuple(int(cand_idx[i]) for i in seqs[best]), float(values[best]), first_scores,
-                first_proba, rows, calls)
+    return Plan(
+        tuple(int(cand_idx[i]) for i in seqs[best]),
+        float(values[best]),
+        first_scores,
+        first_proba,
+        rows,
+        calls,
+    )
 
 
 def _effective(horizon: int, rounds_left: int | None) -> tuple[int, float | None]:
@@ -306,7 +334,7 @@ def terminal_weight(tail: float | None, discount: float) -> float:
         return 0.0 if discount >= 1.0 else 1.0 / (1.0 - discount)
     if discount >= 1.0:
         return tail
-    out: float = (1.0 - discount ** tail) / (1.0 - discount)
+    out: float = (1.0 - discount**tail) / (1.0 - discount)
     return out
 
 
@@ -322,8 +350,9 @@ def change_never_pays(levels: np.ndarray) -> np.ndarray:
     return out
 
 
-def _step_table(levels: np.ndarray, space: RobotSpace, cand_idx: np.ndarray,
-                change_cost: float) -> tuple[np.ndarray, np.ndarray]:
+def _step_table(
+    levels: np.ndarray, space: RobotSpace, cand_idx: np.ndarray, change_cost: float
+) -> tuple[np.ndarray, np.ndarray]:
     """(next states (n, k), step values (n, k)) of every candidate in every robot state."""
     nxt = space.next[:, cand_idx]
     changed = space.changed[:, cand_idx]
@@ -331,9 +360,17 @@ def _step_table(levels: np.ndarray, space: RobotSpace, cand_idx: np.ndarray,
     return nxt, step
 
 
-def plan_levels(levels: np.ndarray, space: RobotSpace, start: int, candidates: Sequence[str], *,
-                horizon: int = 1, rounds_left: int | None = None, discount: float = 0.9,
-                change_cost: float = DEFAULT_CHANGE_COST) -> Plan:
+def plan_levels(
+    levels: np.ndarray,
+    space: RobotSpace,
+    start: int,
+    candidates: Sequence[str],
+    *,
+    horizon: int = 1,
+    rounds_left: int | None = None,
+    discount: float = 0.9,
+    change_cost: float = DEFAULT_CHANGE_COST,
+) -> Plan:
     """The best plan under the ``levels`` objective by exact dynamic programming (module docs).
 
     ``levels`` is (n_states, 2): the predicted level of the next observation when the robot is
@@ -363,13 +400,20 @@ def plan_levels(levels: np.ndarray, space: RobotSpace, start: int, candidates: S
         seq.append(j)
         s = int(nxt[s, j])
     value = float(first_scores[seq[0]])
-    return Plan(tuple(int(cand_idx[j]) for j in seq), value, first_scores, np.zeros((k, len(LABELS))),
-                0, 0)
+    return Plan(tuple(int(cand_idx[j]) for j in seq), value, first_scores, np.zeros((k, len(LABELS))), 0, 0)
 
 
-def plan_levels_exhaustive(levels: np.ndarray, space: RobotSpace, start: int, candidates: Sequence[str],
-                           *, horizon: int = 1, rounds_left: int | None = None, discount: float = 0.9,
-                           change_cost: float = DEFAULT_CHANGE_COST) -> Plan:
+def plan_levels_exhaustive(
+    levels: np.ndarray,
+    space: RobotSpace,
+    start: int,
+    candidates: Sequence[str],
+    *,
+    horizon: int = 1,
+    rounds_left: int | None = None,
+    discount: float = 0.9,
+    change_cost: float = DEFAULT_CHANGE_COST,
+) -> Plan:
     """:func:`plan_levels` by enumerating all ``k^H`` sequences (a reference for tests; the
     first maximum in lexicographic candidate order wins, as in the DP)."""
     import itertools
@@ -383,20 +427,33 @@ def plan_levels_exhaustive(levels: np.ndarray, space: RobotSpace, start: int, ca
     for seq in itertools.product(range(len(candidates)), repeat=h):
         s, v = int(start), 0.0
         for d, j in enumerate(seq):
-            v += discount ** d * float(step[s, j])
+            v += discount**d * float(step[s, j])
             s = int(nxt[s, j])
-        v += discount ** h * float(term[s])
+        v += discount**h * float(term[s])
         first[seq[0]] = max(first[seq[0]], v)
         if best is None or v > best[1] + 1e-12:
             best = (seq, v)
     assert best is not None
-    return Plan(tuple(int(cand_idx[j]) for j in best[0]), best[1], first,
-                np.zeros((len(candidates), len(LABELS))), 0, 0)
+    return Plan(
+        tuple(int(cand_idx[j]) for j in best[0]),
+        best[1],
+        first,
+        np.zeros((len(candidates), len(LABELS))),
+        0,
+        0,
+    )
 
 
-def plan_value(levels: np.ndarray, space: RobotSpace, start: int, sequence: Sequence[str], *,
-               rounds_left: int | None = None, discount: float = 0.9,
-               change_cost: float = DEFAULT_CHANGE_COST) -> float:
+def plan_value(
+    levels: np.ndarray,
+    space: RobotSpace,
+    start: int,
+    sequence: Sequence[str],
+    *,
+    rounds_left: int | None = None,
+    discount: float = 0.9,
+    change_cost: float = DEFAULT_CHANGE_COST,
+) -> float:
     """The ``levels`` objective of one given action sequence (its length is the horizon)."""
     h, tail = _effective(len(sequence), rounds_left)
     levels = change_never_pays(levels)
@@ -404,13 +461,14 @@ def plan_value(levels: np.ndarray, space: RobotSpace, start: int, sequence: Sequ
     for d, a in enumerate(sequence[:h]):
         ai = ADAPTIVE_ACTIONS.index(a)
         t, ch = int(space.next[s, ai]), bool(space.changed[s, ai])
-        v += discount ** d * (float(levels[t, int(ch)]) - change_cost * ch)
+        v += discount**d * (float(levels[t, int(ch)]) - change_cost * ch)
         s = t
-    return v + discount ** h * float(levels[s, 0]) * terminal_weight(tail, discount)
+    return v + discount**h * float(levels[s, 0]) * terminal_weight(tail, discount)
 
 
-def context_from_state(state: np.ndarray, *, round: int = 0, talk: int = 0,
-                       candidates: tuple[str, ...] = ADAPTIVE_ACTIONS) -> DecisionContext:
+def context_from_state(
+    state: np.ndarray, *, round: int = 0, talk: int = 0, candidates: tuple[str, ...] = ADAPTIVE_ACTIONS
+) -> DecisionContext:
     """A decision context whose ``state`` is the given 37-column row (e.g. a dataset sample's
     "before" part): for benchmarks and offline evaluation of decision modules."""
     observation, robot = decode_state(state)
@@ -432,8 +490,11 @@ def _is_dataset(path: Path) -> bool:
     except OSError:
         return False
     if head != expected and head != expected[:-1] + b"\r":
-        log.warning("the model file names %s as its dataset, which is not a dataset file: adapting "
-                    "without its base samples", path)
+        log.warning(
+            "the model file names %s as its dataset, which is not a dataset file: adapting "
+            "without its base samples",
+            path,
+        )
         return False
     return True
 
@@ -469,18 +530,33 @@ class MPCDecision(DecisionModule):
 
     name = "mpc"
 
-    def __init__(self, model: str | Path | UserModel | Callable[[], str | Path] | None = None,
-                 horizon: int = 1,
-                 adapt: bool = False, seed: int = 0, reward: RewardFunction | dict[str, Any] | None = None,
-                 base_dataset: str | Path | Dataset | None = None, cost: str | CostFunction = "quality",
-                 label_values: dict[str, float] | None = None, discount: float = 0.9,
-                 beam_width: int | None = 4, transition: TransitionModel | None = None,
-                 adapt_strategy: str = "retrain", adapt_options: dict[str, Any] | None = None,
-                 reward_label_threshold: float = 0.5, trust: bool = False,
-                 bus: Any = None, clock: Clock | None = None, person: str = "",
-                 compiled: str = "auto", objective: str = "auto",
-                 change_cost: float = DEFAULT_CHANGE_COST, risk: float = 0.0,
-                 talk_rounds: int | None = None, level_model: LevelModel | None = None) -> None:
+    def __init__(
+        self,
+        model: str | Path | UserModel | Callable[[], str | Path] | None = None,
+        horizon: int = 1,
+        adapt: bool = False,
+        seed: int = 0,
+        reward: RewardFunction | dict[str, Any] | None = None,
+        base_dataset: str | Path | Dataset | None = None,
+        cost: str | CostFunction = "quality",
+        label_values: dict[str, float] | None = None,
+        discount: float = 0.9,
+        beam_width: int | None = 4,
+        transition: TransitionModel | None = None,
+        adapt_strategy: str = "retrain",
+        adapt_options: dict[str, Any] | None = None,
+        reward_label_threshold: float = 0.5,
+        trust: bool = False,
+        bus: Any = None,
+        clock: Clock | None = None,
+        person: str = "",
+        compiled: str = "auto",
+        objective: str = "auto",
+        change_cost: float = DEFAULT_CHANGE_COST,
+        risk: float = 0.0,
+        talk_rounds: int | None = None,
+        level_model: LevelModel | None = None,
+    ) -> None:
         self.model = model
         self.horizon = horizon
         self.adapt = adapt
@@ -532,17 +608,20 @@ class MPCDecision(DecisionModule):
         if self.beam_width is not None and int(self.beam_width) < 1:
             raise ConfigError(f"MPC beam_width must be >= 1 (got {self.beam_width!r})")
         if self.compiled not in COMPILED_MODES:
-            raise ConfigError(f"MPC compiled must be one of {', '.join(COMPILED_MODES)} "
-                              f"(got {self.compiled!r})")
+            raise ConfigError(
+                f"MPC compiled must be one of {', '.join(COMPILED_MODES)} (got {self.compiled!r})"
+            )
         if self.objective not in OBJECTIVES:
-            raise ConfigError(f"MPC objective must be one of {', '.join(OBJECTIVES)} "
-                              f"(got {self.objective!r})")
+            raise ConfigError(
+                f"MPC objective must be one of {', '.join(OBJECTIVES)} (got {self.objective!r})"
+            )
         if float(self.change_cost) < 0 or float(self.risk) < 0:
             raise ConfigError("MPC change_cost and risk must be >= 0")
         if self.talk_rounds is not None and int(self.talk_rounds) < 1:
             raise ConfigError(f"MPC talk_rounds must be >= 1 (got {self.talk_rounds!r})")
-        self._objective = (("labels" if self.horizon == 1 else "levels") if self.objective == "auto"
-                           else self.objective)
+        self._objective = (
+            ("labels" if self.horizon == 1 else "levels") if self.objective == "auto" else self.objective
+        )
         self._cost = make_cost(self.cost, self.label_values)
         self._reward = self._make_reward()
         meta: dict[str, Any] = {}
@@ -556,8 +635,10 @@ class MPCDecision(DecisionModule):
             if callable(path):
                 path = path()  # a model provider (the run's default model, built on first use)
             if path is None:
-                raise ConfigError("MPC needs a user model: a model file, a fitted UserModel, or a "
-                                  "function that returns a model file")
+                raise ConfigError(
+                    "MPC needs a user model: a model file, a fitted UserModel, or a "
+                    "function that returns a model file"
+                )
             loaded = load_model(path, trust=self.trust)
             self._model, meta = loaded.model, loaded.metadata
             model_path = Path(path)
@@ -568,16 +649,19 @@ class MPCDecision(DecisionModule):
         self._level: LevelModel | None = None
         if self._objective == "levels":
             self._level = self._load_level(meta)
-        needs = ((self.horizon > 1 and self._objective == "labels")
-                 or bool(getattr(self._cost, "needs_transition", False)))
+        needs = (self.horizon > 1 and self._objective == "labels") or bool(
+            getattr(self._cost, "needs_transition", False)
+        )
         if self._transition is None and needs:
             if meta.get("transition"):
                 self._transition = TransitionModel.from_dict(meta["transition"], str(self.model))
             elif self._base is not None:
                 self._transition = TransitionModel().fit(self._base)
             else:
-                raise ConfigError("MPC horizon > 1 (or the 'reward' cost) needs a transition model: "
-                                  "use a model file trained with 'hri train', or pass base_dataset")
+                raise ConfigError(
+                    "MPC horizon > 1 (or the 'reward' cost) needs a transition model: "
+                    "use a model file trained with 'hri train', or pass base_dataset"
+                )
         self._adapter = None
         if self.adapt:
             from framework.learning.adaptation import AdaptationConfig, Adapter
@@ -585,10 +669,10 @@ class MPCDecision(DecisionModule):
             opts = dict(self.adapt_options or {})
             opts.setdefault("strategy", self.adapt_strategy)
             if self._base is None:
-                log.warning("MPC adaptation without a base dataset: retraining on the person's "
-                            "samples only")
-            self._adapter = Adapter(self._model, self._base, AdaptationConfig.from_options(opts),
-                                    seed=self.seed)
+                log.warning("MPC adaptation without a base dataset: retraining on the person's samples only")
+            self._adapter = Adapter(
+                self._model, self._base, AdaptationConfig.from_options(opts), seed=self.seed
+            )
         self._talk_rewards: list[float] = []
         self.rewards_per_talk: list[list[float]] = []
         self._person_rows: list[np.ndarray] = []
@@ -601,13 +685,20 @@ class MPCDecision(DecisionModule):
             return self.level_model
         if meta.get("level"):
             return LevelModel.from_dict(meta["level"], str(self.model))
-        if self._base is None and self.base_dataset is None and meta.get("dataset") \
-                and Path(meta["dataset"]).is_file():
+        if (
+            self._base is None
+            and self.base_dataset is None
+            and meta.get("dataset")
+            and Path(meta["dataset"]).is_file()
+        ):
             self._base = read_dataset(meta["dataset"])
         if self._base is not None:
             return LevelModel().fit(self._base)
-        raise ConfigError("MPC objective 'levels' needs a level model: use a model file trained with "
-                          "'hri train', or pass base_dataset or level_model")
+        raise ConfigError(
+            "MPC objective 'levels' needs a level model: use a model file trained with "
+            "'hri train', or pass base_dataset or level_model"
+        )
+
     def _make_reward(self) -> RewardFunction:
         r = self.reward
         if r is None:
@@ -620,8 +711,9 @@ class MPCDecision(DecisionModule):
                 raise ConfigError(f"MPC reward: unknown keys {sorted(unknown)} (expected alpha, beta)")
             from framework.interaction.reward import PAPER_ALPHA, PAPER_BETA
 
-            return RewardFunction(alpha={**PAPER_ALPHA, **r.get("alpha", {})},
-                                  beta={**PAPER_BETA, **r.get("beta", {})})
+            return RewardFunction(
+                alpha={**PAPER_ALPHA, **r.get("alpha", {})}, beta={**PAPER_BETA, **r.get("beta", {})}
+            )
         raise ConfigError(f"MPC reward must be a RewardFunction or a mapping, not {type(r).__name__}")
 
     def _load_base(self, meta: dict[str, Any]) -> Dataset | None:
@@ -644,8 +736,11 @@ class MPCDecision(DecisionModule):
         import framework.learning.adaptation as adaptation
 
         optimistic = getattr(adaptation, "OptimisticModel", None)
-        if (optimistic is not None and isinstance(model, optimistic)
-                and getattr(model.model, "booster_", None) is not None):
+        if (
+            optimistic is not None
+            and isinstance(model, optimistic)
+            and getattr(model.model, "booster_", None) is not None
+        ):
             inner = self._scorer(model.model, path)  # an adapted LightGBM, made optimistic
             if inner is model.model:
                 return cast("UserModel", model)
@@ -671,7 +766,8 @@ class MPCDecision(DecisionModule):
             if log_path is not None:  # said on the bus when setup() is done (this may run in a thread)
                 self._notices.append(
                     "compiling the model's trees with lleaves in the background (lowest priority, one "
-                    f"core) for faster decisions from the next run on; its log: {log_path}")
+                    f"core) for faster decisions from the next run on; its log: {log_path}"
+                )
         return model
 
     @property
@@ -715,20 +811,31 @@ class MPCDecision(DecisionModule):
     def _best_by_levels(self, context: DecisionContext) -> Decision:
         space = robot_space(context.robot_state.gaze_strategy)
         left = self.rounds_left(context)
-        result = plan_levels(self.level_table(context), space, space.index(context.robot_state),
-                             context.candidates, horizon=self.horizon, rounds_left=left,
-                             discount=self.discount, change_cost=float(self.change_cost))
+        result = plan_levels(
+            self.level_table(context),
+            space,
+            space.index(context.robot_state),
+            context.candidates,
+            horizon=self.horizon,
+            rounds_left=left,
+            discount=self.discount,
+            change_cost=float(self.change_cost),
+        )
         cands = list(context.candidates)
         proba = self._predictor.predict_proba(candidate_matrix(context.state, context.candidates))
         action = ADAPTIVE_ACTIONS[result.sequence[0]]
         scores = {a: round(float(v), 6) for a, v in zip(cands, result.first_scores, strict=True)}
-        predicted = {a: {lab: round(float(p), 6) for lab, p in zip(LABELS, row, strict=True)}
-                     for a, row in zip(cands, proba, strict=True)}
+        predicted = {
+            a: {lab: round(float(p), 6) for lab, p in zip(LABELS, row, strict=True)}
+            for a, row in zip(cands, proba, strict=True)
+        }
         planned = tuple(ADAPTIVE_ACTIONS[i] for i in result.sequence)
-        reason = (f"MPC H={self.horizon} (levels, {self._model.name}, discount {self.discount}, change "
-                  f"cost {self.change_cost}{f', risk {self.risk}' if self.risk else ''}"
-                  f"{f', {left} rounds left' if left is not None else ''}): plan "
-                  f"{' > '.join(planned)} value {result.value:+.3f}")
+        reason = (
+            f"MPC H={self.horizon} (levels, {self._model.name}, discount {self.discount}, change "
+            f"cost {self.change_cost}{f', risk {self.risk}' if self.risk else ''}"
+            f"{f', {left} rounds left' if left is not None else ''}): plan "
+            f"{' > '.join(planned)} value {result.value:+.3f}"
+        )
         return Decision(action=action, scores=scores, predicted=predicted, reason=reason, plan=planned)
 
     def get_best_action(self, context: DecisionContext) -> Decision:
@@ -737,25 +844,42 @@ class MPCDecision(DecisionModule):
         self.prepare()
         if self._objective == "levels":
             return self._best_by_levels(context)
-        result = plan(self._predictor, context.state, context.candidates, horizon=self.horizon,
-                      cost=self._cost, reward=self._reward, transition=self._transition,
-                      discount=self.discount, beam_width=self.beam_width)
+        result = plan(
+            self._predictor,
+            context.state,
+            context.candidates,
+            horizon=self.horizon,
+            cost=self._cost,
+            reward=self._reward,
+            transition=self._transition,
+            discount=self.discount,
+            beam_width=self.beam_width,
+        )
         cands = list(context.candidates)
         action = ADAPTIVE_ACTIONS[result.sequence[0]]
         scores = {a: round(float(s), 6) for a, s in zip(cands, result.first_scores, strict=True)}
-        predicted = {a: {lab: round(float(p), 6) for lab, p in zip(LABELS, row, strict=True)}
-                     for a, row in zip(cands, result.first_proba, strict=True)}
+        predicted = {
+            a: {lab: round(float(p), 6) for lab, p in zip(LABELS, row, strict=True)}
+            for a, row in zip(cands, result.first_proba, strict=True)
+        }
         planned = tuple(ADAPTIVE_ACTIONS[i] for i in result.sequence)
         cost_name = self.cost if isinstance(self.cost, str) else getattr(self.cost, "__name__", "custom")
         if self.horizon == 1:
             reason = f"MPC H=1 ({self._model.name}, cost {cost_name}): best predicted {action}"
         else:
-            reason = (f"MPC H={self.horizon} ({self._model.name}, cost {cost_name}, beam "
-                      f"{self.beam_width}, discount {self.discount}): plan {' > '.join(planned)} "
-                      f"value {result.value:+.3f} ({result.rows_scored} rows in "
-                      f"{result.model_calls} calls)")
-        return Decision(action=action, scores=scores, predicted=predicted, reason=reason,
-                        plan=planned if self.horizon > 1 else ())
+            reason = (
+                f"MPC H={self.horizon} ({self._model.name}, cost {cost_name}, beam "
+                f"{self.beam_width}, discount {self.discount}): plan {' > '.join(planned)} "
+                f"value {result.value:+.3f} ({result.rows_scored} rows in "
+                f"{result.model_calls} calls)"
+            )
+        return Decision(
+            action=action,
+            scores=scores,
+            predicted=predicted,
+            reason=reason,
+            plan=planned if self.horizon > 1 else (),
+        )
 
     async def decide(self, context: DecisionContext) -> Decision:  # never suspends
         return self.get_best_action(context)
@@ -794,7 +918,7 @@ class MPCDecision(DecisionModule):
         assert self._adapter is not None and self._level is not None
         cfg = self._adapter.config
         rows = np.asarray(self._person_rows)
-        A, Y = LevelModel.rows_from_samples(rows[:, :N_STATE], rows[:, N_STATE], rows[:, N_STATE + 1:])
+        A, Y = LevelModel.rows_from_samples(rows[:, :N_STATE], rows[:, N_STATE], rows[:, N_STATE + 1 :])
         w = np.full(len(rows), float(cfg.new_weight))
         if self._base is not None and len(self._base):
             bA, bY = LevelModel.training_rows(self._base)
@@ -817,20 +941,33 @@ class MPCDecision(DecisionModule):
             self.adapt_now(talk)
         if self.bus is not None:
             base = 0 if self._base is None or len(self._base) == 0 else adapter.config.base_samples
-            await self.bus.publish(ModelAdapted(talk=talk, module=self.name, strategy=adapter.config.strategy,
-                                                samples=adapter.n_samples, added=added, base_samples=base,
-                                                compute_s=round(time.perf_counter() - t0, 3)))
+            await self.bus.publish(
+                ModelAdapted(
+                    talk=talk,
+                    module=self.name,
+                    strategy=adapter.config.strategy,
+                    samples=adapter.n_samples,
+                    added=added,
+                    base_samples=base,
+                    compute_s=round(time.perf_counter() - t0, 3),
+                )
+            )
 
     def describe(self) -> dict[str, Any]:
         """What the module runs with (for logs and experiment records)."""
         self.prepare()
-        d = {"model": self._model.name, "horizon": self.horizon, "cost": str(self.cost),
-             "discount": self.discount, "beam_width": self.beam_width, "adapt": self.adapt,
-             "strategy": self.adapt_strategy if self.adapt else None,
-             "model_metadata": {k: v for k, v in self._model_meta.items()
-                                if k not in ("transition", "level")}}
+        d = {
+            "model": self._model.name,
+            "horizon": self.horizon,
+            "cost": str(self.cost),
+            "discount": self.discount,
+            "beam_width": self.beam_width,
+            "adapt": self.adapt,
+            "strategy": self.adapt_strategy if self.adapt else None,
+            "model_metadata": {k: v for k, v in self._model_meta.items() if k not in ("transition", "level")},
+        }
         if self._objective == "levels":
-            d.update(objective="levels", change_cost=self.change_cost, risk=self.risk,
-                     talk_rounds=self.talk_rounds)
+            d.update(
+                objective="levels", change_cost=self.change_cost, risk=self.risk, talk_rounds=self.talk_rounds
+            )
         return d
-

@@ -86,8 +86,9 @@ class RemoteDecision(DecisionModule):
         default_model: Any = None,
     ) -> None:
         if bus is None:
-            raise ConfigError("the remote decision module needs a bus that reaches the decision service "
-                              "(a broker)")
+            raise ConfigError(
+                "the remote decision module needs a bus that reaches the decision service (a broker)"
+            )
         if fallback not in FALLBACKS:
             raise ConfigError(f"remote decision: fallback {fallback!r} is not one of {', '.join(FALLBACKS)}")
         for label, value in (

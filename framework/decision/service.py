@@ -649,8 +649,9 @@ class DecisionService:
         t0 = time.perf_counter()
         try:
             if c.deciding:  # never two calls of one client's module at once
-                raise DecisionTimeout("this client's previous decision is still running (it took longer "
-                                      "than the deadline)")
+                raise DecisionTimeout(
+                    "this client's previous decision is still running (it took longer than the deadline)"
+                )
             if not c.ready:
                 await c.module.setup()
                 c.ready = True

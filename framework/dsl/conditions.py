@@ -32,8 +32,15 @@ from typing import Any
 MAX_EXPRESSION_CHARS = 1000
 MAX_EXPRESSION_DEPTH = 32
 
-_CONSTANT_NAMES: dict[str, Any] = {"true": True, "false": False, "null": None, "none": None,
-                                   "True": True, "False": False, "None": None}
+_CONSTANT_NAMES: dict[str, Any] = {
+    "true": True,
+    "false": False,
+    "null": None,
+    "none": None,
+    "True": True,
+    "False": False,
+    "None": None,
+}
 
 
 def _contains(container: Any, item: Any) -> bool:
@@ -49,23 +56,51 @@ def _upper(s: Any) -> str:
 
 
 FUNCTIONS: dict[str, Callable[..., Any]] = {
-    "len": len, "min": min, "max": max, "abs": abs, "round": round, "int": int, "float": float,
-    "str": str, "lower": _lower, "upper": _upper, "contains": _contains,
+    "len": len,
+    "min": min,
+    "max": max,
+    "abs": abs,
+    "round": round,
+    "int": int,
+    "float": float,
+    "str": str,
+    "lower": _lower,
+    "upper": _upper,
+    "contains": _contains,
 }
 
 _BINOPS: dict[type[ast.operator], Callable[[Any, Any], Any]] = {
-    ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul,
-    ast.Div: operator.truediv, ast.FloorDiv: operator.floordiv, ast.Mod: operator.mod,
+    ast.Add: operator.add,
+    ast.Sub: operator.sub,
+    ast.Mult: operator.mul,
+    ast.Div: operator.truediv,
+    ast.FloorDiv: operator.floordiv,
+    ast.Mod: operator.mod,
 }
 _BINOP_SYMBOLS: dict[type[ast.operator], str] = {
-    ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.FloorDiv: "//", ast.Mod: "%",
-    ast.Pow: "**", ast.LShift: "<<", ast.RShift: ">>", ast.BitOr: "|", ast.BitAnd: "&",
-    ast.BitXor: "^", ast.MatMult: "@",
+    ast.Add: "+",
+    ast.Sub: "-",
+    ast.Mult: "*",
+    ast.Div: "/",
+    ast.FloorDiv: "//",
+    ast.Mod: "%",
+    ast.Pow: "**",
+    ast.LShift: "<<",
+    ast.RShift: ">>",
+    ast.BitOr: "|",
+    ast.BitAnd: "&",
+    ast.BitXor: "^",
+    ast.MatMult: "@",
 }
 _CMPOPS: dict[type[ast.cmpop], Callable[[Any, Any], Any]] = {
-    ast.Eq: operator.eq, ast.NotEq: operator.ne, ast.Lt: operator.lt, ast.LtE: operator.le,
-    ast.Gt: operator.gt, ast.GtE: operator.ge,
-    ast.In: lambda a, b: a in b, ast.NotIn: lambda a, b: a not in b,
+    ast.Eq: operator.eq,
+    ast.NotEq: operator.ne,
+    ast.Lt: operator.lt,
+    ast.LtE: operator.le,
+    ast.Gt: operator.gt,
+    ast.GtE: operator.ge,
+    ast.In: lambda a, b: a in b,
+    ast.NotIn: lambda a, b: a not in b,
 }
 
 
@@ -199,11 +234,13 @@ def _check(node: ast.AST, depth: int, lead: int) -> None:
                 _check(e, depth + 1, lead)
         case ast.Call(func=f, args=args, keywords=kws):
             if not isinstance(f, ast.Name):
-                raise ExpressionError("only plain function calls are allowed (functions: "
-                                      f"{', '.join(sorted(FUNCTIONS))})", off)
+                raise ExpressionError(
+                    f"only plain function calls are allowed (functions: {', '.join(sorted(FUNCTIONS))})", off
+                )
             if f.id not in FUNCTIONS:
-                raise ExpressionError(f"unknown function '{f.id}' (allowed: "
-                                      f"{', '.join(sorted(FUNCTIONS))})", off)
+                raise ExpressionError(
+                    f"unknown function '{f.id}' (allowed: {', '.join(sorted(FUNCTIONS))})", off
+                )
             if kws:
                 raise ExpressionError("keyword arguments are not allowed", off)
             for a in args:
@@ -221,8 +258,12 @@ def _path_of(node: ast.expr) -> tuple[str, tuple[str | int, ...]] | None:
         if isinstance(node, ast.Attribute):
             parts.append(node.attr)
             node = node.value
-        elif isinstance(node, ast.Subscript) and isinstance(node.slice, ast.Constant) \
-                and isinstance(node.slice.value, str | int) and not isinstance(node.slice.value, bool):
+        elif (
+            isinstance(node, ast.Subscript)
+            and isinstance(node.slice, ast.Constant)
+            and isinstance(node.slice.value, str | int)
+            and not isinstance(node.slice.value, bool)
+        ):
             parts.append(node.slice.value)
             node = node.value
         elif isinstance(node, ast.Name):
@@ -262,8 +303,9 @@ def _get(container: Any, key: Any, shown: str) -> Any:
         try:
             return container[key]
         except IndexError:
-            raise ExpressionError(f"index {key} is out of range for '{shown}' "
-                                  f"(length {len(container)})") from None
+            raise ExpressionError(
+                f"index {key} is out of range for '{shown}' (length {len(container)})"
+            ) from None
     raise ExpressionError(f"cannot look up {key!r} in '{shown}' ({type(container).__name__})")
 
 

@@ -56,8 +56,9 @@ def _mapping(keys: Iterable[Key], **extra: Any) -> dict[str, Any]:
 
 
 def _step(kind: StepKind) -> dict[str, Any]:
-    return _mapping([STEP_LABEL, kind.value, *kind.options], title=f"{kind.name} step",
-                    description=kind.value.description)
+    return _mapping(
+        [STEP_LABEL, kind.value, *kind.options], title=f"{kind.name} step", description=kind.value.description
+    )
 
 
 def _computed(schema: Mapping[str, Any]) -> dict[str, Any]:
@@ -80,8 +81,9 @@ def _do_params(name: str, parameters: Mapping[str, Any], description: str) -> di
     return {"if": {"properties": {"do": {"const": name}}, "required": ["do"]}, "then": then}
 
 
-def build_schema(actions: Iterable[tuple[str, Mapping[str, Any], str]] | None = None,
-                 events: Iterable[str] | None = None) -> dict[str, Any]:
+def build_schema(
+    actions: Iterable[tuple[str, Mapping[str, Any], str]] | None = None, events: Iterable[str] | None = None
+) -> dict[str, Any]:
     """The activity-script schema.
 
     ``actions`` are ``(name, parameter schema, description)`` (default: every registered
@@ -100,24 +102,30 @@ def build_schema(actions: Iterable[tuple[str, Mapping[str, Any], str]] | None = 
 
     actions = sorted(actions, key=lambda a: a[0])
     defs: dict[str, Any] = copy.deepcopy(SHARED_TYPES)
-    defs["step"] = {"anyOf": [*({"const": s} for s in BARE_STEPS),
-                              *(ref(f"{k.name}_step") for k in STEP_KINDS)]}
+    defs["step"] = {
+        "anyOf": [*({"const": s} for s in BARE_STEPS), *(ref(f"{k.name}_step") for k in STEP_KINDS)]
+    }
     for kind in STEP_KINDS:
         defs[f"{kind.name}_step"] = _step(kind)
     defs["do_step"]["allOf"] = [_do_params(name, params, desc) for name, params, desc in actions]
     defs["handler"] = _mapping(HANDLER, title="handler")
-    defs["activity"] = {"anyOf": [{"type": "array", "items": ref("step")},
-                                  _mapping(ACTIVITY, title="sub-activity")]}
-    defs["event_name"] = {"enum": sorted(events),
-                          "description": "an event name (see 'Events' in docs/dsl.md)"}
+    defs["activity"] = {
+        "anyOf": [{"type": "array", "items": ref("step")}, _mapping(ACTIVITY, title="sub-activity")]
+    }
+    defs["event_name"] = {
+        "enum": sorted(events),
+        "description": "an event name (see 'Events' in docs/dsl.md)",
+    }
     defs["adaptive_action"] = {"enum": list(ADAPTIVE_ACTIONS), "description": "an adaptive action"}
-    defs["action_name"] = {"enum": [a[0] for a in actions],
-                           "description": "a registered action ('hri actions' lists them)"}
+    defs["action_name"] = {
+        "enum": [a[0] for a in actions],
+        "description": "a registered action ('hri actions' lists them)",
+    }
     return {
         "$schema": SCHEMA_DIALECT,
         "title": "adaptive-hri activity script",
         "description": f"An activity script (format version {FORMAT_VERSION}); see docs/dsl.md. Generated "
-                       "by 'hri schema' from the loader's grammar, with the actions registered when it ran.",
+        "by 'hri schema' from the loader's grammar, with the actions registered when it ran.",
         **_mapping(TOP_LEVEL),
         "$defs": defs,
     }

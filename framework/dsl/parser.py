@@ -78,8 +78,7 @@ def type_name(v: Any) -> str:
     return type(v).__name__
 
 
-def scalar_location(source: LoadedYaml, lines: list[str], path: PathKey, offset: int,
-                    probe: str) -> Location:
+def scalar_location(source: LoadedYaml, lines: list[str], path: PathKey, offset: int, probe: str) -> Location:
     """The position of character ``offset`` inside the string scalar at ``path``.
 
     Exact for single-line plain and quoted scalars (the ``probe`` text must be found at the
@@ -92,7 +91,7 @@ def scalar_location(source: LoadedYaml, lines: list[str], path: PathKey, offset:
         if start < len(text) and text[start] in "\"'":
             start += 1
         at = start + offset
-        if text[at:at + len(probe)] == probe:
+        if text[at : at + len(probe)] == probe:
             return Location(source.file, line, at + 1)
     return Location(source.file, line, col)
 
@@ -133,8 +132,7 @@ class _Loader:
 class _FileParser:
     """Parses one file's document into an :class:`ActivityScript` (problems go to the loader)."""
 
-    def __init__(self, loader: _Loader, source: LoadedYaml, lines: list[str],
-                 stack: tuple[str, ...]) -> None:
+    def __init__(self, loader: _Loader, source: LoadedYaml, lines: list[str], stack: tuple[str, ...]) -> None:
         self.loader = loader
         self.src = source
         self.lines = lines
@@ -156,16 +154,23 @@ class _FileParser:
     def parse(self) -> ActivityScript | None:
         data = self.src.data
         if not isinstance(data, dict):
-            self.err((), f"an activity script must be a mapping with 'version', 'name' and 'steps', "
-                         f"got a {type_name(data)}")
+            self.err(
+                (),
+                f"an activity script must be a mapping with 'version', 'name' and 'steps', "
+                f"got a {type_name(data)}",
+            )
             return None
         if data and not any(k in TOP_KEYS for k in data):  # not a script: echo none of its content
             self.err((), f"not an activity script: none of the keys {', '.join(TOP_KEYS)}")
             return None
         for k in data:
             if k not in TOP_KEYS:
-                self.err((k,), f"unknown top-level key '{k}' (allowed: {', '.join(TOP_KEYS)})"
-                               f"{did_you_mean(k, TOP_KEYS)}", key=True)
+                self.err(
+                    (k,),
+                    f"unknown top-level key '{k}' (allowed: {', '.join(TOP_KEYS)})"
+                    f"{did_you_mean(k, TOP_KEYS)}",
+                    key=True,
+                )
         version = self._version(data)
         name = data.get("name")
         if "name" not in data:
@@ -183,10 +188,17 @@ class _FileParser:
             self.err(("metadata",), f"'metadata' must be a mapping, got {type_name(metadata)}")
             metadata = {}
         variables = self._variables(data.get("variables", {}))
-        script = ActivityScript(file=self.file, name=str(name), version=version,
-                                description=description, metadata=dict(metadata),
-                                variables=variables, loc=self.loc(()), source=self.src,
-                                lines=self.lines)
+        script = ActivityScript(
+            file=self.file,
+            name=str(name),
+            version=version,
+            description=description,
+            metadata=dict(metadata),
+            variables=variables,
+            loc=self.loc(()),
+            source=self.src,
+            lines=self.lines,
+        )
         script.handlers = self._handlers(data.get("handlers", []))
         script.activities = self._activities(data.get("activities", {}))
         if "steps" not in data:
@@ -197,8 +209,11 @@ class _FileParser:
 
     def _version(self, data: dict[str, Any]) -> str:
         if "version" not in data:
-            self.err((), f"missing required field 'version' (the script format version, "
-                         f"write: version: \"{FORMAT_VERSION}\")")
+            self.err(
+                (),
+                f"missing required field 'version' (the script format version, "
+                f'write: version: "{FORMAT_VERSION}")',
+            )
             return FORMAT_VERSION
         v = data["version"]
         text = str(v) if isinstance(v, int | str) and not isinstance(v, bool) else None
@@ -206,8 +221,10 @@ class _FileParser:
             self.err(("version",), f"'version' must be \"{FORMAT_VERSION}\", got {type_name(v)}")
             return FORMAT_VERSION
         if text.strip() not in (FORMAT_VERSION, FORMAT_VERSION + ".0"):
-            self.err(("version",), f"unsupported script format version '{text}' "
-                                   f"(this framework reads version {FORMAT_VERSION})")
+            self.err(
+                ("version",),
+                f"unsupported script format version '{text}' (this framework reads version {FORMAT_VERSION})",
+            )
         return FORMAT_VERSION
 
     def _variables(self, v: Any) -> dict[str, Any]:
@@ -217,8 +234,11 @@ class _FileParser:
         out: dict[str, Any] = {}
         for k, val in v.items():
             if not isinstance(k, str) or not NAME_RE.match(k):
-                self.err(("variables", k), f"invalid variable name {k!r} (letters, digits and _; "
-                                           "not starting with a digit)", key=True)
+                self.err(
+                    ("variables", k),
+                    f"invalid variable name {k!r} (letters, digits and _; not starting with a digit)",
+                    key=True,
+                )
                 continue
             out[k] = val
         return out
@@ -237,8 +257,12 @@ class _FileParser:
                 h = self._rename_key(h, p, True, "on")
             for k in h:
                 if k not in HANDLER_KEYS:
-                    self.err((*p, k), f"unknown key '{k}' in handler (allowed: {', '.join(HANDLER_KEYS)})"
-                                      f"{did_you_mean(k, HANDLER_KEYS)}", key=True)
+                    self.err(
+                        (*p, k),
+                        f"unknown key '{k}' in handler (allowed: {', '.join(HANDLER_KEYS)})"
+                        f"{did_you_mean(k, HANDLER_KEYS)}",
+                        key=True,
+                    )
             name = h.get("name")
             if not isinstance(name, str) or not NAME_RE.match(name):
                 if "name" not in h:
@@ -255,12 +279,14 @@ class _FileParser:
             elif isinstance(on, list) and on and all(isinstance(e, str) for e in on):
                 events = tuple(on)
             else:
-                self.err((*p, "on"), "'on' must be an event name or a list of event names, "
-                                     f"got {type_name(on)}")
+                self.err(
+                    (*p, "on"), f"'on' must be an event name or a list of event names, got {type_name(on)}"
+                )
             mode = h.get("mode", _HANDLER_DEFAULTS["mode"])
             if mode not in HANDLER_MODES:
-                self.err((*p, "mode"), f"handler mode must be one of {', '.join(HANDLER_MODES)}, "
-                                       f"got {mode!r}")
+                self.err(
+                    (*p, "mode"), f"handler mode must be one of {', '.join(HANDLER_MODES)}, got {mode!r}"
+                )
                 mode = _HANDLER_DEFAULTS["mode"]
             once = h.get("once", _HANDLER_DEFAULTS["once"])
             if not isinstance(once, bool):
@@ -272,8 +298,18 @@ class _FileParser:
                 self.err(p, f"handler '{name}' is missing required field 'steps'")
             else:
                 steps = self.steps(h["steps"], (*p, "steps"))
-            out.append(Handler(name=name, events=events, loc=self.loc(p), path=p, steps=steps,
-                               mode=str(mode), when=when, once=once))
+            out.append(
+                Handler(
+                    name=name,
+                    events=events,
+                    loc=self.loc(p),
+                    path=p,
+                    steps=steps,
+                    mode=str(mode),
+                    when=when,
+                    once=once,
+                )
+            )
         return out
 
     def _rename_key(self, d: dict[Any, Any], p: PathKey, old: Any, new: str) -> dict[Any, Any]:
@@ -282,7 +318,7 @@ class _FileParser:
         n = len(p)
         for table in (self.src.positions, self.src.key_positions):
             for path in [q for q in table if len(q) > n and q[:n] == p and q[n] is old]:
-                table[(*p, new, *path[n + 1:])] = table[path]
+                table[(*p, new, *path[n + 1 :])] = table[path]
         return out
 
     def _activities(self, v: Any) -> dict[str, SubActivity]:
@@ -304,9 +340,12 @@ class _FileParser:
             elif isinstance(body, dict):
                 for k in body:
                     if k not in ACTIVITY_KEYS:
-                        self.err((*p, k), f"unknown key '{k}' in sub-activity '{name}' (allowed: "
-                                          f"{', '.join(ACTIVITY_KEYS)}){did_you_mean(k, ACTIVITY_KEYS)}",
-                                 key=True)
+                        self.err(
+                            (*p, k),
+                            f"unknown key '{k}' in sub-activity '{name}' (allowed: "
+                            f"{', '.join(ACTIVITY_KEYS)}){did_you_mean(k, ACTIVITY_KEYS)}",
+                            key=True,
+                        )
                 raw = body.get("params", [])
                 if isinstance(raw, list) and all(isinstance(x, str) for x in raw):
                     required = list(raw)
@@ -314,8 +353,11 @@ class _FileParser:
                 elif isinstance(raw, dict):
                     params = dict(raw)
                 else:
-                    self.err((*p, "params"), "'params' must be a list of names or a mapping of "
-                                             f"name: default, got {type_name(raw)}")
+                    self.err(
+                        (*p, "params"),
+                        "'params' must be a list of names or a mapping of "
+                        f"name: default, got {type_name(raw)}",
+                    )
                 for pn in params:
                     if not isinstance(pn, str) or not NAME_RE.match(pn):
                         self.err((*p, "params"), f"invalid parameter name {pn!r}")
@@ -323,12 +365,20 @@ class _FileParser:
                     self.err(p, f"sub-activity '{name}' is missing required field 'steps'")
                 steps_val, steps_path = body.get("steps", []), (*p, "steps")
             else:
-                self.err(p, f"sub-activity '{name}' must be a list of steps or a mapping with 'steps', "
-                            f"got {type_name(body)}")
+                self.err(
+                    p,
+                    f"sub-activity '{name}' must be a list of steps or a mapping with 'steps', "
+                    f"got {type_name(body)}",
+                )
                 continue
-            out[name] = SubActivity(name=name, loc=self.loc(p, key=True), path=p, params=params,
-                                    required=tuple(required),
-                                    steps=self.steps(steps_val, steps_path))
+            out[name] = SubActivity(
+                name=name,
+                loc=self.loc(p, key=True),
+                path=p,
+                params=params,
+                required=tuple(required),
+                steps=self.steps(steps_val, steps_path),
+            )
         return out
 
     # -- steps
@@ -357,22 +407,32 @@ class _FileParser:
             other = [k for k in raw if k != "name"]
             if other:
                 k = other[0]
-                self.err((*p, k), f"unknown step kind '{k}' (expected one of: {', '.join(STEP_KIND_NAMES)})"
-                                  f"{did_you_mean(k, STEP_KIND_NAMES)}", key=True)
+                self.err(
+                    (*p, k),
+                    f"unknown step kind '{k}' (expected one of: {', '.join(STEP_KIND_NAMES)})"
+                    f"{did_you_mean(k, STEP_KIND_NAMES)}",
+                    key=True,
+                )
             else:
                 self.err(p, f"step has no kind (expected one of: {', '.join(STEP_KIND_NAMES)})")
             return None
         if len(kinds) > 1:
-            self.err((*p, kinds[1]), f"step has several kinds ({', '.join(kinds)}): "
-                                     "write one step per list item", key=True)
+            self.err(
+                (*p, kinds[1]),
+                f"step has several kinds ({', '.join(kinds)}): write one step per list item",
+                key=True,
+            )
             return None
         kind = kinds[0]
         allowed = STEP_KIND_BY_NAME[kind].keys
         for k in raw:
             if k not in allowed:
                 opts = ", ".join(a for a in allowed if a != kind)
-                self.err((*p, k), f"unknown key '{k}' in {kind} step (allowed: {opts})"
-                                  f"{did_you_mean(k, allowed)}", key=True)
+                self.err(
+                    (*p, k),
+                    f"unknown key '{k}' in {kind} step (allowed: {opts}){did_you_mean(k, allowed)}",
+                    key=True,
+                )
         label = raw.get("name")
         if label is not None and not isinstance(label, str):
             self.err((*p, "name"), f"step 'name' must be a string, got {type_name(label)}")
@@ -392,8 +452,10 @@ class _FileParser:
         try:
             return Template.parse(text)
         except TemplateError as exc:
-            self.err_at(scalar_location(self.src, self.lines, path, exc.offset,
-                                        text[exc.offset:exc.offset + 1]), exc.message)
+            self.err_at(
+                scalar_location(self.src, self.lines, path, exc.offset, text[exc.offset : exc.offset + 1]),
+                exc.message,
+            )
             return None
 
     def expression(self, v: Any, path: PathKey, what: str) -> Expression | None:
@@ -407,9 +469,10 @@ class _FileParser:
         try:
             return Expression.parse(v)
         except ExpressionError as exc:
-            self.err_at(scalar_location(self.src, self.lines, path, exc.offset,
-                                        v[exc.offset:exc.offset + 1]),
-                        f"invalid {what} {v.strip()!r}: {exc.message}")
+            self.err_at(
+                scalar_location(self.src, self.lines, path, exc.offset, v[exc.offset : exc.offset + 1]),
+                f"invalid {what} {v.strip()!r}: {exc.message}",
+            )
             return None
 
     def value(self, v: Any, path: PathKey) -> Any:
@@ -424,8 +487,9 @@ class _FileParser:
             return [self.value(x, (*path, i)) for i, x in enumerate(v)]
         return v
 
-    def number(self, raw: dict[str, Any], key: str, p: PathKey, kind: StepKind, *,
-               positive: bool = True) -> float:
+    def number(
+        self, raw: dict[str, Any], key: str, p: PathKey, kind: StepKind, *, positive: bool = True
+    ) -> float:
         given = kind.default(key)
         default = float(given) if isinstance(given, int | float) else 0.0  # no default: the caller asks
         if key not in raw:
@@ -435,8 +499,11 @@ class _FileParser:
             self.err((*p, key), f"'{key}' must be a number of seconds, got {type_name(v)} {v!r}")
             return default
         if (positive and v <= 0) or v < 0 or v > MAX_TIMEOUT_S:
-            self.err((*p, key), f"'{key}' must be {'> 0' if positive else '>= 0'} and at most "
-                                f"{MAX_TIMEOUT_S:g} seconds, got {v}")
+            self.err(
+                (*p, key),
+                f"'{key}' must be {'> 0' if positive else '>= 0'} and at most "
+                f"{MAX_TIMEOUT_S:g} seconds, got {v}",
+            )
             return default
         return float(v)
 
@@ -481,28 +548,37 @@ class _FileParser:
         elif isinstance(v, list) and v and all(isinstance(e, str) for e in v):
             events = tuple(v)
         else:
-            self.err((*p, "wait_for"), f"wait_for needs an event name or a list of event names, "
-                                       f"got {type_name(v)}")
+            self.err(
+                (*p, "wait_for"), f"wait_for needs an event name or a list of event names, got {type_name(v)}"
+            )
             return None
         where = self.expression(raw["where"], (*p, "where"), "condition") if "where" in raw else None
-        return WaitForStep(loc=loc, events=events,
-                           timeout=self.number(raw, "timeout", p, _kind("wait_for")),
-                           where=where, store=self.identifier(raw, "store", p),
-                           on_timeout=self.sublist(raw, "on_timeout", p, _kind("wait_for")))
+        return WaitForStep(
+            loc=loc,
+            events=events,
+            timeout=self.number(raw, "timeout", p, _kind("wait_for")),
+            where=where,
+            store=self.identifier(raw, "store", p),
+            on_timeout=self.sublist(raw, "on_timeout", p, _kind("wait_for")),
+        )
 
     def p_decide(self, raw: dict[str, Any], p: PathKey, loc: Location) -> Step | None:
         v = raw["decide"]
         if v is not None and v != {}:
-            self.err((*p, "decide"), "write '- decide:' (options go beside it: candidates, store), "
-                                     f"got {type_name(v)}")
+            self.err(
+                (*p, "decide"),
+                f"write '- decide:' (options go beside it: candidates, store), got {type_name(v)}",
+            )
         cands: tuple[str, ...] = ()
         if "candidates" in raw:
             c = raw["candidates"]
             if isinstance(c, list) and c and all(isinstance(x, str) for x in c):
                 cands = tuple(c)
             else:
-                self.err((*p, "candidates"), f"'candidates' must be a non-empty list of adaptive action "
-                                             f"names, got {type_name(c)}")
+                self.err(
+                    (*p, "candidates"),
+                    f"'candidates' must be a non-empty list of adaptive action names, got {type_name(c)}",
+                )
         return DecideStep(loc=loc, candidates=cands, store=self.identifier(raw, "store", p))
 
     def p_do(self, raw: dict[str, Any], p: PathKey, loc: Location) -> Step | None:
@@ -612,11 +688,12 @@ class _FileParser:
             self.err(vp, f"cannot include '{rel}': no such file ({display})")
             return step
         if target.suffix.lower() not in SCRIPT_SUFFIXES:  # never read (and echo) a file that is no script
-            self.err(vp, f"cannot include '{rel}': an activity script is a "
-                         f"{' or '.join(SCRIPT_SUFFIXES)} file")
+            self.err(
+                vp, f"cannot include '{rel}': an activity script is a {' or '.join(SCRIPT_SUFFIXES)} file"
+            )
             return step
         if step.resolved in self.stack:
-            chain = [Path(s).name for s in self.stack[self.stack.index(step.resolved):]]
+            chain = [Path(s).name for s in self.stack[self.stack.index(step.resolved) :]]
             self.err(vp, f"include cycle: {' -> '.join([*chain, Path(step.resolved).name])}")
             return step
         if len(self.stack) >= MAX_INCLUDE_DEPTH:
@@ -630,11 +707,20 @@ class _FileParser:
 
 
 _STEP_PARSERS: dict[str, Callable[[_FileParser, dict[str, Any], PathKey, Location], Step | None]] = {
-    "say": _FileParser.p_say, "ask": _FileParser.p_ask, "wait": _FileParser.p_wait,
-    "wait_for": _FileParser.p_wait_for, "decide": _FileParser.p_decide, "do": _FileParser.p_do,
-    "set": _FileParser.p_set, "if": _FileParser.p_if, "loop": _FileParser.p_loop,
-    "repeat": _FileParser.p_repeat, "while": _FileParser.p_while, "run": _FileParser.p_run,
-    "include": _FileParser.p_include, "log": _FileParser.p_log,
+    "say": _FileParser.p_say,
+    "ask": _FileParser.p_ask,
+    "wait": _FileParser.p_wait,
+    "wait_for": _FileParser.p_wait_for,
+    "decide": _FileParser.p_decide,
+    "do": _FileParser.p_do,
+    "set": _FileParser.p_set,
+    "if": _FileParser.p_if,
+    "loop": _FileParser.p_loop,
+    "repeat": _FileParser.p_repeat,
+    "while": _FileParser.p_while,
+    "run": _FileParser.p_run,
+    "include": _FileParser.p_include,
+    "log": _FileParser.p_log,
 }
 
 
@@ -657,9 +743,14 @@ def _merge(root: ActivityScript, problems: list[Problem]) -> None:
     for script in [root, *includes.values()]:
         for h in script.handlers:
             if h.name in handler_seen:
-                problems.append(Problem(h.loc.file, h.loc.line, h.loc.col,
-                                        f"duplicate handler name '{h.name}' (first defined at "
-                                        f"{handler_seen[h.name]})"))
+                problems.append(
+                    Problem(
+                        h.loc.file,
+                        h.loc.line,
+                        h.loc.col,
+                        f"duplicate handler name '{h.name}' (first defined at {handler_seen[h.name]})",
+                    )
+                )
                 continue
             handler_seen[h.name] = h.loc
             merged_handlers.append(h)
@@ -667,9 +758,14 @@ def _merge(root: ActivityScript, problems: list[Problem]) -> None:
             continue
         for name, act in script.activities.items():
             if name in activities and activities[name] is not act:
-                problems.append(Problem(act.loc.file, act.loc.line, act.loc.col,
-                                        f"duplicate sub-activity '{name}' (first defined at "
-                                        f"{activities[name].loc})"))
+                problems.append(
+                    Problem(
+                        act.loc.file,
+                        act.loc.line,
+                        act.loc.col,
+                        f"duplicate sub-activity '{name}' (first defined at {activities[name].loc})",
+                    )
+                )
                 continue
             activities[name] = act
         for k, v in script.variables.items():

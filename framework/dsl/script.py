@@ -334,8 +334,10 @@ class ActivityScript:
         if name in self.variables:
             return None
         declared = ", ".join(self.variables) or "none"
-        return (f"unknown script variable {name!r}{did_you_mean(name, self.variables)} "
-                f"({Path(self.file).name} declares: {declared})")
+        return (
+            f"unknown script variable {name!r}{did_you_mean(name, self.variables)} "
+            f"({Path(self.file).name} declares: {declared})"
+        )
 
     def describe(self) -> str:
         """A readable tree of the script (``hri validate --tree``)."""
@@ -348,9 +350,15 @@ class ActivityScript:
         if self.handlers:
             sections.append(("handlers", [(h.summary(), h.steps) for h in self.handlers]))
         if self.activities:
-            sections.append(("activities", [
-                (f"{a.name}({', '.join(a.params)})" if a.params else a.name, a.steps)
-                for a in self.activities.values()]))
+            sections.append(
+                (
+                    "activities",
+                    [
+                        (f"{a.name}({', '.join(a.params)})" if a.params else a.name, a.steps)
+                        for a in self.activities.values()
+                    ],
+                )
+            )
         sections.append(("steps", [(_title(s), _kids(s)) for s in self.steps]))
         for i, (title, items) in enumerate(sections):
             last = i == len(sections) - 1
@@ -413,7 +421,7 @@ def _title(step: Step) -> str:
 
 def _quote(s: str, n: int = 60) -> str:
     s = " ".join(s.split())
-    return '"' + (s if len(s) <= n else s[:n - 1] + "…") + '"'
+    return '"' + (s if len(s) <= n else s[: n - 1] + "…") + '"'
 
 
 def _short(v: Any) -> str:
@@ -462,17 +470,26 @@ BUILTIN_VARIABLES: dict[str, str] = {
     "talk": "the talk number (0 for the first talk with a person)",
     "person": "the person's id, '' if unknown",
     "robot": "the robot's expressive state (volume, speech_rate, pitch, gesture_style, movements, "
-             "gaze, gaze_strategy)",
+    "gaze, gaze_strategy)",
     "perception": "live perception of the current (or last) round: emotion.<e>, gaze.<g>, questions, "
-                  "user_speech_time, silence_detected, face_lost, face_present, user_speaking, "
-                  "last_emotion, last_gaze",
+    "user_speech_time, silence_detected, face_lost, face_present, user_speaking, "
+    "last_emotion, last_gaze",
     "last_round": "the last completed round: round, prompt, answer, timed_out, duration, observation",
     "decision": "the adaptive action chosen by the last decide step ('' before the first)",
 }
 #: Keys under ``perception`` (the validator checks ``perception.<key>`` paths against these).
 PERCEPTION_KEYS: tuple[str, ...] = (
-    "emotion", "gaze", "questions", "user_speech_time", "silence_detected", "face_lost",
-    "face_present", "user_speaking", "last_emotion", "last_gaze", "time_from_last_event",
+    "emotion",
+    "gaze",
+    "questions",
+    "user_speech_time",
+    "silence_detected",
+    "face_lost",
+    "face_present",
+    "user_speaking",
+    "last_emotion",
+    "last_gaze",
+    "time_from_last_event",
     "time_from_last_question",
 )
 #: Keys under ``last_round``.

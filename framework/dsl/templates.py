@@ -59,12 +59,13 @@ class Template:
                 nested = source.find("{", i + 1)
                 if end < 0 or (0 <= nested < end):
                     raise TemplateError("unclosed '{' in template (write '{{' for a literal brace)", i)
-                text = source[i + 1:end]
+                text = source[i + 1 : end]
                 try:
                     expr = Expression.parse(text)
                 except ExpressionError as exc:
-                    raise TemplateError(f"bad template field {{{text}}}: {exc.message}",
-                                        i + 1 + exc.offset) from None
+                    raise TemplateError(
+                        f"bad template field {{{text}}}: {exc.message}", i + 1 + exc.offset
+                    ) from None
                 if buf:
                     parts.append("".join(buf))
                     buf = []

@@ -98,12 +98,15 @@ def action_validator(name: str, schema: dict[str, Any]) -> jsonschema.protocols.
 
 def unknown_action(name: str, known: list[str]) -> str:
     """The message for an action name that is not registered (``known`` are the registered ones)."""
-    return (f"unknown action '{name}'{did_you_mean(name, known)} "
-            f"(registered: {', '.join(known) or 'none'}; see 'hri actions')")
+    return (
+        f"unknown action '{name}'{did_you_mean(name, known)} "
+        f"(registered: {', '.join(known) or 'none'}; see 'hri actions')"
+    )
 
 
-def parameter_problems(name: str, validator: jsonschema.protocols.Validator,
-                       params: dict[str, Any]) -> list[ParameterProblem]:
+def parameter_problems(
+    name: str, validator: jsonschema.protocols.Validator, params: dict[str, Any]
+) -> list[ParameterProblem]:
     """Every problem of ``params`` for action ``name`` (:func:`action_validator`), in a stable
     order, worded as script validation words them (also used for operator input)."""
     out: list[ParameterProblem] = []
@@ -116,7 +119,8 @@ def parameter_problems(name: str, validator: jsonschema.protocols.Validator,
             extra = sorted(set(err.instance) - set(err.schema.get("properties", {})))
             allowed = ", ".join(err.schema.get("properties", {})) or "none"
             msg = f"unknown parameter '{extra[0]}' (allowed: {allowed})" + did_you_mean(
-                extra[0], err.schema.get("properties", {}))
+                extra[0], err.schema.get("properties", {})
+            )
             unknown = extra[0]
         else:
             where = ".".join(str(x) for x in rel)
@@ -171,8 +175,9 @@ class _Checker:
             if s.source is not None and isinstance(s.source.data, dict):
                 for k in s.source.data.get("variables", {}) or {}:
                     if k in BUILTIN_VARIABLES or k in ("loop", "event"):
-                        self.add(s, ("variables", k), f"variable name '{k}' is reserved for a built-in",
-                                 key=True)
+                        self.add(
+                            s, ("variables", k), f"variable name '{k}' is reserved for a built-in", key=True
+                        )
             self.steps(s.steps, _Ctx(s))
         for h in self.root.handlers:
             self.handler(h)
@@ -187,12 +192,22 @@ class _Checker:
         known = [e for e in h.events if e in self.events]
         for i, e in enumerate(h.events):
             if e not in self.events:
-                path: PathKey = (*h.path, "on") if len(h.events) == 1 and isinstance(
-                    _raw(s, (*h.path, "on")), str) else (*h.path, "on", i)
-                self.add(s, path, f"unknown event '{e}'{did_you_mean(e, self.events)} "
-                                  "(see 'Events' in docs/dsl.md)")
-        ctx = _Ctx(s, locals=frozenset({"event"}), events=tuple(known) if len(known) == len(h.events) else (),
-                   parallel=h.mode == "parallel")
+                path: PathKey = (
+                    (*h.path, "on")
+                    if len(h.events) == 1 and isinstance(_raw(s, (*h.path, "on")), str)
+                    else (*h.path, "on", i)
+                )
+                self.add(
+                    s,
+                    path,
+                    f"unknown event '{e}'{did_you_mean(e, self.events)} (see 'Events' in docs/dsl.md)",
+                )
+        ctx = _Ctx(
+            s,
+            locals=frozenset({"event"}),
+            events=tuple(known) if len(known) == len(h.events) else (),
+            parallel=h.mode == "parallel",
+        )
         if h.when is not None:
             self.expr(ctx, (*h.path, "when"), h.when)
         self.steps(h.steps, ctx)
@@ -208,36 +223,58 @@ class _Checker:
                 continue
             where_ctx = ctx
             if isinstance(step, WaitForStep) and suffix == ("where",):
-                where_ctx = dataclasses.replace(ctx, locals=ctx.locals | {"event"},
-                                                events=tuple(x for x in step.events if x in self.events))
+                where_ctx = dataclasses.replace(
+                    ctx,
+                    locals=ctx.locals | {"event"},
+                    events=tuple(x for x in step.events if x in self.events),
+                )
             self.expr(where_ctx, (*p, *suffix), e)
         if ctx.parallel and isinstance(step, AskStep | DecideStep):
-            self.add(s, p, f"'{step.kind}' steps are not allowed in parallel handlers (rounds and "
-                           "decisions belong to the main flow; use mode: interrupt)")
+            self.add(
+                s,
+                p,
+                f"'{step.kind}' steps are not allowed in parallel handlers (rounds and "
+                "decisions belong to the main flow; use mode: interrupt)",
+            )
         match step:
             case SayStep() | AskStep():
                 self.action(s, step.kind, {"text": step.text.source}, {"text": (*p, step.kind)}, p)
             case WaitStep():
                 self.action(s, "wait", {"seconds": step.seconds}, {"seconds": (*p, "wait")}, p)
             case DoStep():
-                self.action(s, step.action, step.params,
-                            {k: (*p, "params", k) for k in step.params}, (*p, "do"),
-                            params_path=(*p, "params"))
+                self.action(
+                    s,
+                    step.action,
+                    step.params,
+                    {k: (*p, "params", k) for k in step.params},
+                    (*p, "do"),
+                    params_path=(*p, "params"),
+                )
             case WaitForStep():
                 for i, ev in enumerate(step.events):
                     if ev not in self.events:
-                        path: PathKey = (*p, "wait_for") if len(step.events) == 1 and isinstance(
-                            _raw(s, (*p, "wait_for")), str) else (*p, "wait_for", i)
-                        self.add(s, path, f"unknown event '{ev}'{did_you_mean(ev, self.events)} "
-                                          "(see 'Events' in docs/dsl.md)")
+                        path: PathKey = (
+                            (*p, "wait_for")
+                            if len(step.events) == 1 and isinstance(_raw(s, (*p, "wait_for")), str)
+                            else (*p, "wait_for", i)
+                        )
+                        self.add(
+                            s,
+                            path,
+                            f"unknown event '{ev}'{did_you_mean(ev, self.events)} "
+                            "(see 'Events' in docs/dsl.md)",
+                        )
                 self.assign_target(s, (*p, "store"), step.store, ctx)
                 self.steps(step.on_timeout, ctx)
             case DecideStep():
                 for i, c in enumerate(step.candidates):
                     if c not in ADAPTIVE_ACTIONS:
-                        self.add(s, (*p, "candidates", i),
-                                 f"unknown adaptive action '{c}'{did_you_mean(c, ADAPTIVE_ACTIONS)} "
-                                 f"(expected one of: {', '.join(ADAPTIVE_ACTIONS)})")
+                        self.add(
+                            s,
+                            (*p, "candidates", i),
+                            f"unknown adaptive action '{c}'{did_you_mean(c, ADAPTIVE_ACTIONS)} "
+                            f"(expected one of: {', '.join(ADAPTIVE_ACTIONS)})",
+                        )
                 self.assign_target(s, (*p, "store"), step.store, ctx)
             case SetStep():
                 for k in step.assignments:
@@ -261,13 +298,24 @@ class _Checker:
         refs = e.references()
         if len(refs) != 1 or refs[0].path or refs[0].root != word or not self.reference(refs[0], ctx):
             return False
-        self.add(s, (*p, "repeat"), f"'repeat' expects a number (or an expression), got {word!r}, which "
-                                    f"names no variable{did_you_mean(word, self.globals | ctx.locals)}")
+        self.add(
+            s,
+            (*p, "repeat"),
+            f"'repeat' expects a number (or an expression), got {word!r}, which "
+            f"names no variable{did_you_mean(word, self.globals | ctx.locals)}",
+        )
         return True
 
     # -- actions and their parameter schemas
-    def action(self, s: ActivityScript, name: str, params: dict[str, Any], param_paths: dict[str, PathKey],
-               name_path: PathKey, params_path: PathKey | None = None) -> None:
+    def action(
+        self,
+        s: ActivityScript,
+        name: str,
+        params: dict[str, Any],
+        param_paths: dict[str, PathKey],
+        name_path: PathKey,
+        params_path: PathKey | None = None,
+    ) -> None:
         if name not in self.registry:
             self.add(s, name_path, unknown_action(name, list(self.registry)))
             return
@@ -300,15 +348,23 @@ class _Checker:
         act = self.root.activities.get(step.activity)
         if act is None:
             known = list(self.root.activities)
-            self.add(s, (*step.path, "run"), f"unknown sub-activity '{step.activity}'"
-                                             f"{did_you_mean(step.activity, known)} "
-                                             f"(defined: {', '.join(known) or 'none'})")
+            self.add(
+                s,
+                (*step.path, "run"),
+                f"unknown sub-activity '{step.activity}'"
+                f"{did_you_mean(step.activity, known)} "
+                f"(defined: {', '.join(known) or 'none'})",
+            )
             return
         for k in step.args:
             if k not in act.params:
-                self.add(s, (*step.path, "with", k), f"sub-activity '{act.name}' has no parameter '{k}' "
-                                                     f"(parameters: {', '.join(act.params) or 'none'})",
-                         key=True)
+                self.add(
+                    s,
+                    (*step.path, "with", k),
+                    f"sub-activity '{act.name}' has no parameter '{k}' "
+                    f"(parameters: {', '.join(act.params) or 'none'})",
+                    key=True,
+                )
         for k in act.required:
             if k not in step.args:
                 self.add(s, step.path, f"run {act.name}: missing argument '{k}' (write with: {{{k}: ...}})")
@@ -324,13 +380,16 @@ class _Checker:
         def visit(name: str, chain: list[str]) -> None:
             for st in calls.get(name, []):
                 if st.activity in chain:
-                    cyc = chain[chain.index(st.activity):]
+                    cyc = chain[chain.index(st.activity) :]
                     k = frozenset(cyc)
                     if k not in reported:
                         reported.add(k)
-                        self.add(self.script_of(st.loc.file), (*st.path, "run"),
-                                 f"sub-activity '{st.activity}' calls itself "
-                                 f"({' -> '.join([*cyc, st.activity])}); recursion is not allowed")
+                        self.add(
+                            self.script_of(st.loc.file),
+                            (*st.path, "run"),
+                            f"sub-activity '{st.activity}' calls itself "
+                            f"({' -> '.join([*cyc, st.activity])}); recursion is not allowed",
+                        )
                 elif st.activity in calls:
                     visit(st.activity, [*chain, st.activity])
 
@@ -338,15 +397,21 @@ class _Checker:
             visit(name, [name])
 
     # -- variables
-    def assign_target(self, s: ActivityScript, path: PathKey, name: str | None, ctx: _Ctx, *,
-                      key: bool = False) -> None:
+    def assign_target(
+        self, s: ActivityScript, path: PathKey, name: str | None, ctx: _Ctx, *, key: bool = False
+    ) -> None:
         if name is None:
             return
         if name in BUILTIN_VARIABLES:
             self.add(s, path, f"cannot assign built-in variable '{name}'", key=key)
         elif name in ctx.locals:
-            self.add(s, path, f"cannot assign '{name}': it is a read-only local "
-                              "(loop variable, activity parameter or event)", key=key)
+            self.add(
+                s,
+                path,
+                f"cannot assign '{name}': it is a read-only local "
+                "(loop variable, activity parameter or event)",
+                key=key,
+            )
 
     def expr(self, ctx: _Ctx, path: PathKey, e: Template | Expression) -> None:
         refs: list[tuple[Reference, int]]
@@ -372,8 +437,10 @@ class _Checker:
                 for e in ctx.events:
                     fields |= {f.name for f in dataclasses.fields(self.events[e])}
                 if path[0] not in fields:
-                    return (f"event {' | '.join(ctx.events)} has no field '{path[0]}'"
-                            f"{did_you_mean(path[0], fields)} (fields: {', '.join(sorted(fields))})")
+                    return (
+                        f"event {' | '.join(ctx.events)} has no field '{path[0]}'"
+                        f"{did_you_mean(path[0], fields)} (fields: {', '.join(sorted(fields))})"
+                    )
             if root == "loop" and path and path[0] not in LOOP_KEYS and "loop" not in self.globals:
                 return f"'loop' has no key '{path[0]}' (keys: {', '.join(LOOP_KEYS)})"
             return None
@@ -388,18 +455,24 @@ class _Checker:
         if root == "perception" and path:
             k = path[0]
             if k not in PERCEPTION_KEYS:
-                return f"perception has no key '{k}'{did_you_mean(str(k), PERCEPTION_KEYS)} " \
-                       f"(keys: {', '.join(PERCEPTION_KEYS)})"
+                return (
+                    f"perception has no key '{k}'{did_you_mean(str(k), PERCEPTION_KEYS)} "
+                    f"(keys: {', '.join(PERCEPTION_KEYS)})"
+                )
             if k in ("emotion", "gaze") and len(path) > 1:
                 names = EMOTIONS if k == "emotion" else GAZE_DIRECTIONS
                 if path[1] not in names:
-                    return f"unknown {k} '{path[1]}' in perception.{k}{did_you_mean(str(path[1]), names)} " \
-                           f"(one of: {', '.join(names)})"
+                    return (
+                        f"unknown {k} '{path[1]}' in perception.{k}{did_you_mean(str(path[1]), names)} "
+                        f"(one of: {', '.join(names)})"
+                    )
         if root == "robot" and path:
             fields_r = [f.name for f in dataclasses.fields(ExpressiveState)]
             if path[0] not in fields_r:
-                return f"robot has no key '{path[0]}'{did_you_mean(str(path[0]), fields_r)} " \
-                       f"(keys: {', '.join(fields_r)})"
+                return (
+                    f"robot has no key '{path[0]}'{did_you_mean(str(path[0]), fields_r)} "
+                    f"(keys: {', '.join(fields_r)})"
+                )
         if root == "last_round" and path and path[0] not in LAST_ROUND_KEYS:
             return f"last_round has no key '{path[0]}' (keys: {', '.join(LAST_ROUND_KEYS)})"
         return None

@@ -61,8 +61,11 @@ EXPLORE_MODELS: tuple[str, ...] = ("lgbm",)
 #: Exploration of the ``explore`` row (the adaptation module's default); the paper's rows use 0.
 EXPLORATION = 0.5
 #: The adapter's strategy and exploration per variant.
-VARIANT_OPTIONS: dict[str, tuple[str, float]] = {"retrain": ("retrain", 0.0), "ensemble": ("ensemble", 0.0),
-                                                 "explore": ("retrain", EXPLORATION)}
+VARIANT_OPTIONS: dict[str, tuple[str, float]] = {
+    "retrain": ("retrain", 0.0),
+    "ensemble": ("ensemble", 0.0),
+    "explore": ("retrain", EXPLORATION),
+}
 #: The paper's plateau talks (RF about 15, LGBM about 25).
 PAPER_PLATEAU: dict[str, int] = {"rf": 15, "lgbm": 25}
 #: "Similar after N talks": our plateau within this many talks of the paper's, or earlier, holds.
@@ -233,10 +236,14 @@ class Adapt(Experiment[AdaptRaw, AdaptSummary]):
         }
         results = runner.run(NAME, params, units, label="adapt: talks with one individual")
         runs = [
-            Run(model=m, variant=v, individuals=[
-                Individual(individual=x["individual"], reward=x["reward"], good_share=x["good_share"])
-                for x in (results[f"{m}-{v}-{r:03d}"] for r in range(p.repetitions))
-            ])
+            Run(
+                model=m,
+                variant=v,
+                individuals=[
+                    Individual(individual=x["individual"], reward=x["reward"], good_share=x["good_share"])
+                    for x in (results[f"{m}-{v}-{r:03d}"] for r in range(p.repetitions))
+                ],
+            )
             for m, v in combos
         ]
         return AdaptRaw(protocol=p, runs=runs)
@@ -275,9 +282,14 @@ class Adapt(Experiment[AdaptRaw, AdaptSummary]):
 
         p, curves = summary.protocol, summary.curves
         csv_path = write_csv(
-            out_dir / "reward_per_talk.csv", ["model", "variant", "repetition", "talk", "mean_reward"],
-            ([run["model"], run["variant"], r, t + 1, x] for run in summary.runs
-             for r, ind in enumerate(run["individuals"]) for t, x in enumerate(ind["reward"])),
+            out_dir / "reward_per_talk.csv",
+            ["model", "variant", "repetition", "talk", "mean_reward"],
+            (
+                [run["model"], run["variant"], r, t + 1, x]
+                for run in summary.runs
+                for r, ind in enumerate(run["individuals"])
+                for t, x in enumerate(ind["reward"])
+            ),
         )
         files = [csv_path]
         figures = []
@@ -289,7 +301,9 @@ class Adapt(Experiment[AdaptRaw, AdaptSummary]):
             }
             fits = {
                 f"{MODEL_TITLES.get(m, m)} {c['variant']}": (
-                    c["plateau"]["talks"], c["plateau"]["level"], c["plateau"]["slope"]
+                    c["plateau"]["talks"],
+                    c["plateau"]["level"],
+                    c["plateau"]["slope"],
                 )
                 for c in curves.values()
                 if c["model"] == m and c["variant"] == "retrain" and c["plateau"]["talks"] is not None
@@ -328,8 +342,12 @@ class Adapt(Experiment[AdaptRaw, AdaptSummary]):
             "curves": curves,
             "csv": [relative(csv_path, out_dir)],
             "figures": figures,
-            "tables": [{"title": "Mean reward per decision, start vs. end, and plateau",
-                        "markdown": "\n".join(lines)}],
+            "tables": [
+                {
+                    "title": "Mean reward per decision, start vs. end, and plateau",
+                    "markdown": "\n".join(lines),
+                }
+            ],
             "talks": p.talks,
         }
         return [*files, self.write_section(summary, out_dir, section)]
@@ -382,8 +400,7 @@ def claims(curves: dict[str, Curve]) -> list[Claim]:
                     f"mean reward per decision {c['first']:.3f} (first talks) -> {c['last']:.3f} (last "
                     "talks), gain "
                     f"{g['estimate']:+.3f} (CI {g['low']:+.3f} .. {g['high']:+.3f}); plateau (knee) at talk "
-                    f"{_knee_text(c)}"
-                    + (f"; no adaptation ends at {ref['last']:.3f}" if ref else "")
+                    f"{_knee_text(c)}" + (f"; no adaptation ends at {ref['last']:.3f}" if ref else "")
                 ),
                 verdict=grade(rises and in_time and beats, rises),
                 criterion=(

@@ -190,8 +190,7 @@ def base_dataset(runner: Runner, p: Protocol) -> Path:
     t0 = time.perf_counter()
     workers = runner.jobs if runner.backend == "loky" else 1
     generate_dataset(
-        p.sims, persona=p.persona, seed=p.seed, workers=workers, out=path,
-        reporter=runner.reporter
+        p.sims, persona=p.persona, seed=p.seed, workers=workers, out=path, reporter=runner.reporter
     )
     runner.stats.setdefault("dataset", _stats("dataset")).wall_s += time.perf_counter() - t0
     return path
@@ -326,8 +325,10 @@ def model_file(runner: Runner, p: Protocol, model: str, outliers: str = "none") 
     """The saved file of ``model`` trained after outlier removal ``outliers`` (default none;
     cleaned files exist for ``Protocol.clean_models``), training it if needed."""
     if outliers != "none" and model not in p.clean_models:
-        raise ConfigError(f"the {outliers} variant of {model} is not kept (clean_models: "
-                          f"{', '.join(p.clean_models) or 'none'})")
+        raise ConfigError(
+            f"the {outliers} variant of {model} is not kept (clean_models: "
+            f"{', '.join(p.clean_models) or 'none'})"
+        )
     r = trained_models(runner, p, (model,), (outliers,), label=f"training {model}")[f"{model}-{outliers}"]
     return Path(str(r["path"]))
 

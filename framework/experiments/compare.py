@@ -121,8 +121,13 @@ class Compare(Experiment[CompareRaw, CompareSummary]):
         trained = trained_models(runner, p, p.models, p.outliers, label="compare: models x outlier removal")
         y, groups = test_truth(runner, p)
         label_counts = read_dataset(base_dataset(runner, p)).label_counts()
-        return CompareRaw(protocol=p, trained=trained, truth=encode_digits(y), groups=groups.tolist(),
-                          label_counts=label_counts)
+        return CompareRaw(
+            protocol=p,
+            trained=trained,
+            truth=encode_digits(y),
+            groups=groups.tolist(),
+            label_counts=label_counts,
+        )
 
     def summarise(self, raw: CompareRaw) -> CompareSummary:
         p = raw.protocol
@@ -131,12 +136,21 @@ class Compare(Experiment[CompareRaw, CompareSummary]):
             for m in p.models:
                 r = raw.trained[f"{m}-{o}"]
                 mt = r["metrics"]
-                rows.append(ModelRow(
-                    model=m, outliers=o, accuracy=mt["accuracy"], macro_f1=mt["macro_f1"],
-                    f1_bad=mt["f1"]["bad"], f1_neutral=mt["f1"]["neutral"], f1_good=mt["f1"]["good"],
-                    train_s=r["train_seconds"], size_mb=r["size_bytes"] / 1e6, train_rows=r["train_rows"],
-                    removed=r["removed"],
-                ))
+                rows.append(
+                    ModelRow(
+                        model=m,
+                        outliers=o,
+                        accuracy=mt["accuracy"],
+                        macro_f1=mt["macro_f1"],
+                        f1_bad=mt["f1"]["bad"],
+                        f1_neutral=mt["f1"]["neutral"],
+                        f1_good=mt["f1"]["good"],
+                        train_s=r["train_seconds"],
+                        size_mb=r["size_bytes"] / 1e6,
+                        train_rows=r["train_rows"],
+                        removed=r["removed"],
+                    )
+                )
         y, groups = decode_labels(raw.truth), np.asarray(raw.groups)
         preds = {k: decode_labels(v["predictions"]) for k, v in raw.trained.items()}
         # rank the models trained on all rows; bootstrap the lead of the best over the second
@@ -145,8 +159,9 @@ class Compare(Experiment[CompareRaw, CompareSummary]):
         if len(base) >= 2:
             a, b = base[0]["model"], base[1]["model"]
             analysis["lead"] = Lead(
-                best=a, second=b, **f1_difference(y, groups, preds[f"{a}-none"], preds[f"{b}-none"], p.seed)
-                .to_dict()
+                best=a,
+                second=b,
+                **f1_difference(y, groups, preds[f"{a}-none"], preds[f"{b}-none"], p.seed).to_dict(),
             )
         if "lgbm" in p.models:
             analysis["lgbm_outlier_gain"] = {

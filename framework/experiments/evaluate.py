@@ -328,23 +328,36 @@ class Evaluate(Experiment[EvaluateRaw, EvaluateSummary]):
             "csv": [relative(csv_path, out_dir)],
             "figures": [{"title": "Fig. 5: reward per experiment", "path": relative(fig, out_dir)}],
             "tables": [
-                {"title": "Reward per experiment (sum of Eq. 1 over the rounds)",
-                 "markdown": _table(p, summary.summary)},
-                {"title": "Pairwise Mann-Whitney U (two-sided, Holm-corrected)",
-                 "markdown": _pairs_table(summary.pairs)},
+                {
+                    "title": "Reward per experiment (sum of Eq. 1 over the rounds)",
+                    "markdown": _table(p, summary.summary),
+                },
+                {
+                    "title": "Pairwise Mann-Whitney U (two-sided, Holm-corrected)",
+                    "markdown": _pairs_table(summary.pairs),
+                },
             ],
             "cleaned": cleaned,
         }
         if cleaned:
             section["tables"].append(
-                {"title": "Models trained on cleaned data vs. without outlier removal (paired, same people)",
-                 "markdown": _cleaned_table(cleaned)}
+                {
+                    "title": (
+                        "Models trained on cleaned data vs. without outlier removal (paired, same people)"
+                    ),
+                    "markdown": _cleaned_table(cleaned),
+                }
             )
-            boxes = {f"{MODEL_TITLES.get(m, m)} none": summary.rewards[m] for m in p.clean_models
-                     if m in summary.rewards}
+            boxes = {
+                f"{MODEL_TITLES.get(m, m)} none": summary.rewards[m]
+                for m in p.clean_models
+                if m in summary.rewards
+            }
             boxes.update(
-                {f"{MODEL_TITLES.get(c['model'], c['model'])} {c['outliers']}": c["rewards"]
-                 for c in cleaned.values()}
+                {
+                    f"{MODEL_TITLES.get(c['model'], c['model'])} {c['outliers']}": c["rewards"]
+                    for c in cleaned.values()
+                }
             )
             cfig = plots.box_plot(
                 boxes,

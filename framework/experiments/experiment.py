@@ -136,13 +136,16 @@ class Experiment(ABC, Generic[RawT, SummaryT]):
         """``out_dir/section.json``: the section's ``fields`` (protocol text, tables, figures, CSV
         links, statistics) with its name, title, verdicts and protocol."""
         path = out_dir / SECTION_FILE
-        write_json_atomic(path, {
-            "name": self.name,
-            "title": self.title,
-            **fields,
-            "claims": [c.to_dict() for c in self.claims(summary)],
-            "protocol_params": summary.protocol.to_dict(),
-        })
+        write_json_atomic(
+            path,
+            {
+                "name": self.name,
+                "title": self.title,
+                **fields,
+                "claims": [c.to_dict() for c in self.claims(summary)],
+                "protocol_params": summary.protocol.to_dict(),
+            },
+        )
         return path
 
 
@@ -162,8 +165,9 @@ def raw_path(out: Path, name: str) -> Path:
 def save_raw(out: Path, name: str, raw: RawT) -> RawT:
     """Write ``raw`` to ``DIR/<name>/raw.json``; returns it as read back (:meth:`RawResults.saved`)."""
     # in the order of the results (rows, settings, variants): the summary and the files keep it
-    write_json_atomic(raw_path(out, name), {"experiment": name, "format": RAW_FORMAT, "raw": raw.to_dict()},
-                      sort_keys=False)
+    write_json_atomic(
+        raw_path(out, name), {"experiment": name, "format": RAW_FORMAT, "raw": raw.to_dict()}, sort_keys=False
+    )
     return raw.saved()
 
 
@@ -177,8 +181,9 @@ def load_raw(out: Path, exp: Experiment[RawT, Any]) -> RawT:
     except (OSError, ValueError) as e:
         raise ConfigError(f"{path}: unreadable raw results ({e}); compute the section again") from None
     if not isinstance(doc, dict) or doc.get("experiment") != exp.name or doc.get("format") != RAW_FORMAT:
-        raise ConfigError(f"{path}: not raw results of {exp.name} in format {RAW_FORMAT}; "
-                          "compute the section again")
+        raise ConfigError(
+            f"{path}: not raw results of {exp.name} in format {RAW_FORMAT}; compute the section again"
+        )
     try:
         return cast(RawT, exp.raw_type.from_dict(doc["raw"]))
     except (KeyError, TypeError, ValueError, ConfigError) as e:

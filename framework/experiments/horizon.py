@@ -92,8 +92,17 @@ def _talk_metrics(samples: list[Any], optimum: Any) -> tuple[bool, int, int]:
     return states[-1] == optimum, away, undo
 
 
-def horizon_talks(model_path: str, dataset: str, persona: str, objective: str, horizon: int, start: int,
-                  stop: int, seed: int, rounds: int) -> dict[str, Any]:
+def horizon_talks(
+    model_path: str,
+    dataset: str,
+    persona: str,
+    objective: str,
+    horizon: int,
+    start: int,
+    stop: int,
+    seed: int,
+    rounds: int,
+) -> dict[str, Any]:
     """People ``start..stop-1`` of ``persona``, one talk each, with the MPC in one setting.
 
     The transition and level models come from the model file's metadata (``hri train`` and the
@@ -114,11 +123,17 @@ def horizon_talks(model_path: str, dataset: str, persona: str, objective: str, h
     meta = loaded.metadata
     options: dict[str, Any] = {"objective": objective}
     if objective == "labels" and horizon > 1:
-        options["transition"] = (TransitionModel.from_dict(meta["transition"]) if meta.get("transition")
-                                 else TransitionModel().fit(read_dataset(dataset)))
+        options["transition"] = (
+            TransitionModel.from_dict(meta["transition"])
+            if meta.get("transition")
+            else TransitionModel().fit(read_dataset(dataset))
+        )
     if objective == "levels":
-        options["level_model"] = (LevelModel.from_dict(meta["level"]) if meta.get("level")
-                                  else LevelModel().fit(read_dataset(dataset)))
+        options["level_model"] = (
+            LevelModel.from_dict(meta["level"])
+            if meta.get("level")
+            else LevelModel().fit(read_dataset(dataset))
+        )
     profile = load_persona(persona)
     rewards: list[float] = []
     at_opt: list[int] = []
@@ -128,8 +143,7 @@ def horizon_talks(model_path: str, dataset: str, persona: str, objective: str, h
     actions: Counter[str] = Counter()
     for i in range(start, stop):
         user_seed, strategy = experiment_seed(seed, i)
-        mpc = MPCDecision(model=loaded.model, horizon=horizon, seed=seed + i, compiled="never",
-                          **options)
+        mpc = MPCDecision(model=loaded.model, horizon=horizon, seed=seed + i, compiled="never", **options)
         mpc.prepare()
         user = create_user(persona, None, user_seed, per_round_streams=True)
 
@@ -146,8 +160,14 @@ def horizon_talks(model_path: str, dataset: str, persona: str, objective: str, h
         away.append(moved)
         undo.append(undone)
         actions.update(s.action for s in samples)
-    return {"rewards": rewards, "at_optimum": at_opt, "moves_away": away, "undo_pairs": undo,
-            "decision_ms": times, "actions": dict(actions)}
+    return {
+        "rewards": rewards,
+        "at_optimum": at_opt,
+        "moves_away": away,
+        "undo_pairs": undo,
+        "decision_ms": times,
+        "actions": dict(actions),
+    }
 
 
 def _settings(p: Protocol) -> list[tuple[str, int]]:
@@ -225,8 +245,9 @@ class HorizonSummary(SectionSummary):
 
 def _compare(x: np.ndarray, ref: np.ndarray, seed: int) -> Difference:
     d = x - ref
-    return Difference(mean_diff=float(d.mean()), ci=bootstrap_mean_ci(d, seed=seed).to_dict(),
-                      p=wilcoxon_pvalue(x, ref))
+    return Difference(
+        mean_diff=float(d.mean()), ci=bootstrap_mean_ci(d, seed=seed).to_dict(), p=wilcoxon_pvalue(x, ref)
+    )
 
 
 class Horizon(Experiment[HorizonRaw, HorizonSummary]):
@@ -245,15 +266,34 @@ class Horizon(Experiment[HorizonRaw, HorizonSummary]):
             dataset = base_dataset(runner, pp)
             for obj, h in settings:
                 for a, b in chunks(p.horizon_experiments, CHUNK):
-                    units.append(Unit(f"{persona}-{obj}-h{h}-{a:05d}-{b:05d}", horizon_talks, {
-                        "model_path": str(path), "dataset": str(dataset), "persona": persona,
-                        "objective": obj, "horizon": h, "start": a, "stop": b, "seed": p.seed,
-                        "rounds": p.rounds}))
+                    units.append(
+                        Unit(
+                            f"{persona}-{obj}-h{h}-{a:05d}-{b:05d}",
+                            horizon_talks,
+                            {
+                                "model_path": str(path),
+                                "dataset": str(dataset),
+                                "persona": persona,
+                                "objective": obj,
+                                "horizon": h,
+                                "start": a,
+                                "stop": b,
+                                "seed": p.seed,
+                                "rounds": p.rounds,
+                            },
+                        )
+                    )
         # the expensive ones (label objective, beam over the classifier) first
         units.sort(key=lambda u: (u.kwargs["objective"] != "labels", -int(u.kwargs["horizon"]), u.key))
-        params = {"experiments": p.horizon_experiments, "rounds": p.rounds, "seed": p.seed,
-                  "sims": p.horizon_sims, "model": m, "personas": list(p.horizon_personas),
-                  "model_params": {k: dict(v) for k, v in sorted(p.model_params.items())}}
+        params = {
+            "experiments": p.horizon_experiments,
+            "rounds": p.rounds,
+            "seed": p.seed,
+            "sims": p.horizon_sims,
+            "model": m,
+            "personas": list(p.horizon_personas),
+            "model_params": {k: dict(v) for k, v in sorted(p.model_params.items())},
+        }
         results = runner.run(NAME, params, units, label="horizon: MPC settings per persona")
 
         def merged(persona: str, obj: str, h: int) -> HorizonTalks:
@@ -270,8 +310,10 @@ class Horizon(Experiment[HorizonRaw, HorizonSummary]):
         return HorizonRaw(
             protocol=p,
             kinds={persona: persona_kind(persona) for persona in p.horizon_personas},
-            talks={persona: {setting_name(o, h): merged(persona, o, h) for o, h in settings}
-                   for persona in p.horizon_personas},
+            talks={
+                persona: {setting_name(o, h): merged(persona, o, h) for o, h in settings}
+                for persona in p.horizon_personas
+            },
         )
 
     def summarise(self, raw: HorizonRaw) -> HorizonSummary:
@@ -290,27 +332,48 @@ class Horizon(Experiment[HorizonRaw, HorizonSummary]):
                 d = data[persona][name]
                 r = np.asarray(d["rewards"])
                 rows[name] = SettingRow(
-                    objective=obj, horizon=h, reward_mean=float(r.mean()),
+                    objective=obj,
+                    horizon=h,
+                    reward_mean=float(r.mean()),
                     reward_ci=bootstrap_mean_ci(r, seed=p.seed).to_dict(),
-                    at_optimum=float(np.mean(d["at_optimum"])), moves_away=float(np.mean(d["moves_away"])),
+                    at_optimum=float(np.mean(d["at_optimum"])),
+                    moves_away=float(np.mean(d["moves_away"])),
                     undo_pairs=float(np.mean(d["undo_pairs"])),
                     decision_ms_median=float(np.median(d["decision_ms"])),
                     decision_ms_p99=float(np.percentile(d["decision_ms"], 99)),
                 )
                 if name != ref_name:
-                    pending.append((persona, name, h, "vs_paper", ref_name,
-                                    _compare(r, ref, p.seed + 101 * pi + si)))
+                    pending.append(
+                        (persona, name, h, "vs_paper", ref_name, _compare(r, ref, p.seed + 101 * pi + si))
+                    )
                 if h > 1:
                     same = np.asarray(data[persona][setting_name(obj, 1)]["rewards"])
-                    pending.append((persona, name, h, "vs_h1", setting_name(obj, 1),
-                                    _compare(r, same, p.seed + 7 + 101 * pi + si)))
+                    pending.append(
+                        (
+                            persona,
+                            name,
+                            h,
+                            "vs_h1",
+                            setting_name(obj, 1),
+                            _compare(r, same, p.seed + 7 + 101 * pi + si),
+                        )
+                    )
             summary[persona] = PersonaSummary(kind=raw.kinds[persona], settings=rows)
         comparisons: list[Comparison] = []
         adjusted = holm([c["p"] for *_, c in pending])
         for (persona, name, h, _, vs, c), ph in zip(pending, adjusted, strict=True):
             objective = summary[persona]["settings"][name]["objective"]
-            comparisons.append(Comparison(persona=persona, setting=name, objective=objective, horizon=h,
-                                          vs=vs, **c, p_holm=float(ph)))
+            comparisons.append(
+                Comparison(
+                    persona=persona,
+                    setting=name,
+                    objective=objective,
+                    horizon=h,
+                    vs=vs,
+                    **c,
+                    p_holm=float(ph),
+                )
+            )
         # a row shows the comparison with its reference setting; for the label objective the paper's H=1 is
         # also the objective's own H=1, so both of its columns show the second of the two (equal but for the
         # bootstrap seed), as this section always has
@@ -321,8 +384,14 @@ class Horizon(Experiment[HorizonRaw, HorizonSummary]):
                 row["vs_paper"] = by_reference[(persona, name, vs)]
             else:
                 row["vs_h1"] = by_reference[(persona, name, vs)]
-        return HorizonSummary(protocol=p, talks=data, summary=summary, comparisons=comparisons,
-                              findings=findings(summary, p), margin=MARGIN)
+        return HorizonSummary(
+            protocol=p,
+            talks=data,
+            summary=summary,
+            comparisons=comparisons,
+            findings=findings(summary, p),
+            margin=MARGIN,
+        )
 
     def claims(self, summary: HorizonSummary) -> list[Claim]:
         return claims(summary.summary, summary.margin)
@@ -335,23 +404,44 @@ class Horizon(Experiment[HorizonRaw, HorizonSummary]):
         settings = _settings(p)
         csv_path = write_csv(
             out_dir / "horizon.csv",
-            ["persona", "objective", "horizon", "person", "at_optimum", "moves_away", "undo_pairs",
-             "reward_sum"],
-            ([persona, obj, h, i, d["at_optimum"][i], d["moves_away"][i], d["undo_pairs"][i], r]
-             for persona in p.horizon_personas for obj, h in settings
-             for d in [summary.talks[persona][setting_name(obj, h)]] for i, r in enumerate(d["rewards"])),
+            [
+                "persona",
+                "objective",
+                "horizon",
+                "person",
+                "at_optimum",
+                "moves_away",
+                "undo_pairs",
+                "reward_sum",
+            ],
+            (
+                [persona, obj, h, i, d["at_optimum"][i], d["moves_away"][i], d["undo_pairs"][i], r]
+                for persona in p.horizon_personas
+                for obj, h in settings
+                for d in [summary.talks[persona][setting_name(obj, h)]]
+                for i, r in enumerate(d["rewards"])
+            ),
         )
         figure_data = {
             f"{persona} ({personas[persona]['kind']})": {
-                name: (row["vs_paper"]["mean_diff"], row["vs_paper"]["ci"]["low"],
-                       row["vs_paper"]["ci"]["high"])
-                for name, row in personas[persona]["settings"].items() if "vs_paper" in row}
-            for persona in p.horizon_personas}
+                name: (
+                    row["vs_paper"]["mean_diff"],
+                    row["vs_paper"]["ci"]["low"],
+                    row["vs_paper"]["ci"]["high"],
+                )
+                for name, row in personas[persona]["settings"].items()
+                if "vs_paper" in row
+            }
+            for persona in p.horizon_personas
+        }
         fig = plots.paired_differences(
-            figure_data, out_dir / "horizon.png", lines=(0.0, -summary.margin),
+            figure_data,
+            out_dir / "horizon.png",
+            lines=(0.0, -summary.margin),
             title=f"Reward per talk minus the paper's greedy MPC (H=1), {MODEL_TITLES.get(m, m)}, "
-                  f"{p.horizon_experiments} paired people per persona (95% bootstrap CI)",
-            ylabel="paired difference, reward per talk")
+            f"{p.horizon_experiments} paired people per persona (95% bootstrap CI)",
+            ylabel="paired difference, reward per talk",
+        )
         kinds = ", ".join(f"{x} ({personas[x]['kind']})" for x in p.horizon_personas)
         section: dict[str, Any] = {
             "protocol": _protocol_text(p, kinds),
@@ -359,10 +449,13 @@ class Horizon(Experiment[HorizonRaw, HorizonSummary]):
             "comparisons": summary.comparisons,
             "findings": summary.findings,
             "csv": [relative(csv_path, out_dir)],
-            "figures": [{"title": "Paired differences to the paper's H=1 per persona",
-                         "path": relative(fig, out_dir)}],
-            "tables": [{"title": f"{persona} ({personas[persona]['kind']})",
-                        "markdown": _table(personas[persona])} for persona in p.horizon_personas],
+            "figures": [
+                {"title": "Paired differences to the paper's H=1 per persona", "path": relative(fig, out_dir)}
+            ],
+            "tables": [
+                {"title": f"{persona} ({personas[persona]['kind']})", "markdown": _table(personas[persona])}
+                for persona in p.horizon_personas
+            ],
             "margin": summary.margin,
         }
         return [csv_path, fig, self.write_section(summary, out_dir, section)]
@@ -383,7 +476,8 @@ def _protocol_text(p: Protocol, kinds: str) -> str:
         f"{', '.join(map(str, p.horizons))}; the same people, gaze strategies and per-round random "
         "streams in every setting (paired); reference: the paper's greedy MPC (labels, H=1). Decision "
         "times here are wall clock inside the parallel run (LightGBM's own booster, jobs sharing the "
-        "cores): `benchmarks/bench_decision.py` measures decision time")
+        "cores): `benchmarks/bench_decision.py` measures decision time"
+    )
 
 
 def _ci(c: Comparison) -> str:
@@ -391,17 +485,20 @@ def _ci(c: Comparison) -> str:
 
 
 def _table(s: PersonaSummary) -> str:
-    lines = ["| setting | reward per talk (95% CI) | minus paper H=1 (95% CI), Holm p | minus "
-             "same-objective H=1 | ends at optimum | moves away / talk | undo pairs / talk | decision ms "
-             "(median, in the parallel run) |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| setting | reward per talk (95% CI) | minus paper H=1 (95% CI), Holm p | minus "
+        "same-objective H=1 | ends at optimum | moves away / talk | undo pairs / talk | decision ms "
+        "(median, in the parallel run) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for name, r in s["settings"].items():
         ci = r["reward_ci"]
         lines.append(
             f"| {name} | {r['reward_mean']:.3f} ({ci['low']:.3f} .. {ci['high']:.3f}) | "
             f"{_ci(r['vs_paper']) if 'vs_paper' in r else '(reference)'} | "
             f"{_ci(r['vs_h1']) if 'vs_h1' in r else '-'} | {r['at_optimum']:.0%} | {r['moves_away']:.2f} | "
-            f"{r['undo_pairs']:.2f} | {r['decision_ms_median']:.2f} |")
+            f"{r['undo_pairs']:.2f} | {r['decision_ms_median']:.2f} |"
+        )
     return "\n".join(lines)
 
 
@@ -420,7 +517,8 @@ def findings(summary: dict[str, PersonaSummary], p: Protocol) -> list[str]:
                     f"(ends at the optimum {lab['at_optimum']:.0%}, {lab['moves_away']:.2f} moves away and "
                     f"{lab['undo_pairs']:.2f} undo pairs per talk); with the level objective "
                     f"{_ci(lev['vs_paper'])} ({lev['at_optimum']:.0%}, {lev['moves_away']:.2f}, "
-                    f"{lev['undo_pairs']:.2f}); level objective H={h} minus its own H=1: {_ci(lev['vs_h1'])}")
+                    f"{lev['undo_pairs']:.2f}); level objective H={h} minus its own H=1: {_ci(lev['vs_h1'])}"
+                )
     return out
 
 
@@ -428,13 +526,20 @@ def claims(summary: dict[str, PersonaSummary], margin: float = MARGIN) -> list[C
     """The two verdicts of the horizon study (see module docs), from the personas' summaries."""
     out: list[Claim] = []
     for kind, cid, text, bound in (
-        ("greedy-optimal", "horizon.non_inferior",
-         f"beyond the paper: where greedy is optimal (the shipped personas), multi-step MPC (level "
-         f"objective, H>1) earns at least the paper's H=1 (95% CI of the difference above -{margin:g})",
-         -margin),
-        ("look-ahead", "horizon.superior",
-         "beyond the paper: on personas where looking ahead matters, multi-step MPC (level objective, H>1) "
-         "earns more than the paper's H=1 (95% CI of the difference above 0)", 0.0),
+        (
+            "greedy-optimal",
+            "horizon.non_inferior",
+            f"beyond the paper: where greedy is optimal (the shipped personas), multi-step MPC (level "
+            f"objective, H>1) earns at least the paper's H=1 (95% CI of the difference above -{margin:g})",
+            -margin,
+        ),
+        (
+            "look-ahead",
+            "horizon.superior",
+            "beyond the paper: on personas where looking ahead matters, multi-step MPC "
+            "(level objective, H>1) earns more than the paper's H=1 (95% CI of the difference above 0)",
+            0.0,
+        ),
     ):
         checks = []
         for persona, s in summary.items():
@@ -459,14 +564,33 @@ def claims(summary: dict[str, PersonaSummary], margin: float = MARGIN) -> list[C
                     f"{persona} {name}: CI low {row['vs_paper']['ci']['low']:+.3f}; ends at the optimum "
                     f"{row['at_optimum']:.0%} vs {ref['at_optimum']:.0%} with the paper's H=1, "
                     f"{row['moves_away']:.2f} moves away per talk"
-                    + (" (the paper's H=1 already ends at the optimum as often: nothing to gain)"
-                       if row["at_optimum"] <= ref["at_optimum"] + 1e-9 and bound >= 0 else "")
-                    + (" (ends at the optimum less often than the paper's H=1: the level model ranks "
-                       "another state first)" if row["at_optimum"] < ref["at_optimum"] - 1e-9 else ""))
+                    + (
+                        " (the paper's H=1 already ends at the optimum as often: nothing to gain)"
+                        if row["at_optimum"] <= ref["at_optimum"] + 1e-9 and bound >= 0
+                        else ""
+                    )
+                    + (
+                        " (ends at the optimum less often than the paper's H=1: the level model ranks "
+                        "another state first)"
+                        if row["at_optimum"] < ref["at_optimum"] - 1e-9
+                        else ""
+                    )
+                )
             reason = f"{len(failed)} of {len(checks)} fail: " + "; ".join(why)
-        crit = (f"for every {kind} persona and every H>1 with the level objective, the paired bootstrap "
-                f"95% CI of (reward per talk) minus the paper's H=1 lies above {bound:+g}: holds if all do, "
-                f"partly if every mean difference is above {bound:+g}, otherwise does not hold")
-        out.append(Claim(id=cid, experiment=NAME, paper=text, ours=ours,
-                         verdict=grade(all(ok), all(means_ok)), criterion=crit, reason=reason))
+        crit = (
+            f"for every {kind} persona and every H>1 with the level objective, the paired bootstrap "
+            f"95% CI of (reward per talk) minus the paper's H=1 lies above {bound:+g}: holds if all do, "
+            f"partly if every mean difference is above {bound:+g}, otherwise does not hold"
+        )
+        out.append(
+            Claim(
+                id=cid,
+                experiment=NAME,
+                paper=text,
+                ours=ours,
+                verdict=grade(all(ok), all(means_ok)),
+                criterion=crit,
+                reason=reason,
+            )
+        )
     return out

@@ -101,8 +101,14 @@ def learning_curves(
         fit = (fits or {}).get(name)
         if fit is not None:
             k, level, slope = fit
-            ax.plot(x, level + slope * (np.minimum(x, k) - k), color=color, ls="--", lw=1.2,
-                    label=f"{name}: broken-stick fit, knee at talk {k}")
+            ax.plot(
+                x,
+                level + slope * (np.minimum(x, k) - k),
+                color=color,
+                ls="--",
+                lw=1.2,
+                label=f"{name}: broken-stick fit, knee at talk {k}",
+            )
     ax.set_title(title)
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)

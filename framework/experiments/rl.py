@@ -233,8 +233,9 @@ class RL(Experiment[RLRaw, RLSummary]):
         results = runner.run(NAME, params, units, label="rl: train and evaluate learners")
         refs = [m for m in ("lgbm", "random") if m in p.models]
         learners = {
-            name: Learned(train_returns=r["train_returns"], eval_returns=r["eval_returns"],
-                          actions=r["actions"])
+            name: Learned(
+                train_returns=r["train_returns"], eval_returns=r["eval_returns"], actions=r["actions"]
+            )
             for name, r in results.items()
         }
         return RLRaw(protocol=p, learners=learners, mpc=evaluate.model_rewards(runner, p, tuple(refs)))
@@ -255,8 +256,14 @@ class RL(Experiment[RLRaw, RLSummary]):
             ref = groups[f"MPC {MODEL_TITLES['lgbm']}"]
             for name in LEARNERS:
                 d = groups[name] - ref
-                pending.append((name, float(d.mean()), wilcoxon_pvalue(groups[name], ref),
-                                bootstrap_mean_ci(d, seed=p.seed + 5).to_dict()))
+                pending.append(
+                    (
+                        name,
+                        float(d.mean()),
+                        wilcoxon_pvalue(groups[name], ref),
+                        bootstrap_mean_ci(d, seed=p.seed + 5).to_dict(),
+                    )
+                )
         comparisons = [
             RLComparison(learner=name, vs="MPC LightGBM", mean_diff=diff, p=pval, ci=ci, p_holm=float(ph))
             for (name, diff, pval, ci), ph in zip(pending, holm([c[2] for c in pending]), strict=True)
@@ -289,8 +296,15 @@ class RL(Experiment[RLRaw, RLSummary]):
             for name in LEARNERS
         }
         findings += [f"{name} in evaluation mostly chose: {', '.join(top[name])}" for name in LEARNERS]
-        return RLSummary(protocol=p, rewards=rewards, summary=summary, comparisons=comparisons, block=block,
-                         training=training, findings=findings)
+        return RLSummary(
+            protocol=p,
+            rewards=rewards,
+            summary=summary,
+            comparisons=comparisons,
+            block=block,
+            training=training,
+            findings=findings,
+        )
 
     def render(self, summary: RLSummary, out_dir: Path) -> list[Path]:
         """``rl_eval.csv``, the training curves, the evaluation's box plots and ``section.json``."""
@@ -304,7 +318,9 @@ class RL(Experiment[RLRaw, RLSummary]):
         for k, s in summary.summary.items():
             if k.startswith("MPC"):
                 curves[f"{k} (evaluation mean)"] = (
-                    np.full(n, s["mean"]), np.full(n, s["ci"]["low"]), np.full(n, s["ci"]["high"])
+                    np.full(n, s["mean"]),
+                    np.full(n, s["ci"]["low"]),
+                    np.full(n, s["ci"]["high"]),
                 )
         fig1 = plots.learning_curves(
             curves,
@@ -320,8 +336,11 @@ class RL(Experiment[RLRaw, RLSummary]):
             title=f"Evaluation: {p.experiments} experiments, the same people for every policy",
             highlight=[k for k in summary.rewards if "LightGBM" in k],
         )
-        csv_path = write_csv(out_dir / "rl_eval.csv", ["policy", "experiment", "reward_sum"],
-                             ([k, i, r] for k, v in summary.rewards.items() for i, r in enumerate(v)))
+        csv_path = write_csv(
+            out_dir / "rl_eval.csv",
+            ["policy", "experiment", "reward_sum"],
+            ([k, i, r] for k, v in summary.rewards.items() for i, r in enumerate(v)),
+        )
         lines = ["| policy | mean (95% CI) | median | Q1 | Q3 |", "|---|---|---|---|---|"]
         for k, s in summary.summary.items():
             lines.append(

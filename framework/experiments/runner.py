@@ -81,8 +81,9 @@ def _json_default(o: Any) -> Any:
 def write_json_atomic(path: Path, obj: Any, *, sort_keys: bool = True) -> None:
     """Write ``obj`` as JSON to ``path`` atomically (never a half-written file); ``sort_keys=False``
     keeps the order of every mapping (for data whose order means something)."""
-    atomic_write(path, json.dumps(obj, default=_json_default, sort_keys=sort_keys, indent=1) + "\n",
-                 fsync=False)
+    atomic_write(
+        path, json.dumps(obj, default=_json_default, sort_keys=sort_keys, indent=1) + "\n", fsync=False
+    )
 
 
 def params_hash(params: Mapping[str, Any]) -> str:
@@ -280,8 +281,9 @@ class Runner(AbstractContextManager["Runner"]):
         t0 = time.perf_counter()
         if todo:
             n_jobs = min(jobs or self.jobs, len(todo))
-            with self.reporter.task(label or part, total=len(units),
-                                    completed=len(units) - len(todo)) as task:
+            with self.reporter.task(
+                label or part, total=len(units), completed=len(units) - len(todo)
+            ) as task:
                 advance = task.advance
                 if n_jobs == 1 and self.backend != "dask":
                     stream: Any = (_call(u.key, u.fn, u.kwargs) for u in todo)

@@ -95,8 +95,10 @@ def render_experiments(
                 fields = ", ".join(
                     f"{k} {saved[k]!r} (given {given[k]!r})" for k in saved if saved[k] != given[k]
                 )
-                raise ConfigError(f"{raw_path(out, name)}: computed with another protocol ({fields}); "
-                                  "render it with its own protocol or compute it again")
+                raise ConfigError(
+                    f"{raw_path(out, name)}: computed with another protocol ({fields}); "
+                    "render it with its own protocol or compute it again"
+                )
     files: list[Path] = []
     for name, raw in raws.items():
         exp = get(name)

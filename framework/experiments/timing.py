@@ -123,8 +123,9 @@ class Timing(Experiment[TimingRaw, TimingSummary]):
             for m in p.models
         ]
         if _compiled_row(p):
-            units.append(Unit(COMPILED, timing_unit, {**units[p.models.index("lgbm")].kwargs,
-                                                      "compiled": "always"}))
+            units.append(
+                Unit(COMPILED, timing_unit, {**units[p.models.index("lgbm")].kwargs, "compiled": "always"})
+            )
         params = {
             "interactions": p.interactions,
             "rounds": p.rounds,
@@ -136,15 +137,19 @@ class Timing(Experiment[TimingRaw, TimingSummary]):
         results = runner.run(NAME, params, units, jobs=1, label="timing: decisions per model (one at a time)")
         trained = trained_models(runner, p, p.models, ("none",))
         rows = [*p.models, *([COMPILED] if COMPILED in results else [])]
-        return TimingRaw(protocol=p, decision_ms={m: results[m]["decision_ms"] for m in rows},
-                         size_bytes={m: trained[f"{m}-none"]["size_bytes"] for m in p.models})
+        return TimingRaw(
+            protocol=p,
+            decision_ms={m: results[m]["decision_ms"] for m in rows},
+            size_bytes={m: trained[f"{m}-none"]["size_bytes"] for m in p.models},
+        )
 
     def summarise(self, raw: TimingRaw) -> TimingSummary:
         p = raw.protocol
         times = {m: np.asarray(t) for m, t in raw.decision_ms.items()}
         summary = {
-            m: ModelTiming(**describe(times[m]), total_s=float(times[m].sum() / 1000.0),
-                           size_mb=raw.size_bytes[m] / 1e6)
+            m: ModelTiming(
+                **describe(times[m]), total_s=float(times[m].sum() / 1000.0), size_mb=raw.size_bytes[m] / 1e6
+            )
             for m in p.models
         }
         # beyond the paper (kept out of `summary`, which the claims read)
@@ -164,8 +169,9 @@ class Timing(Experiment[TimingRaw, TimingSummary]):
                 f"among the paper's rows ({fastest}). Not judged: the paper timed LightGBM's own "
                 "predict (the LightGBM row)."
             )
-        return TimingSummary(protocol=p, decision_ms=raw.decision_ms, summary=summary, beyond_paper=extra,
-                             findings=findings)
+        return TimingSummary(
+            protocol=p, decision_ms=raw.decision_ms, summary=summary, beyond_paper=extra, findings=findings
+        )
 
     def claims(self, summary: TimingSummary) -> list[Claim]:
         return claims(summary.summary)
@@ -175,8 +181,11 @@ class Timing(Experiment[TimingRaw, TimingSummary]):
         from framework.experiments import plots  # heavy (matplotlib): rendering only
 
         p, times, extra = summary.protocol, summary.decision_ms, summary.beyond_paper
-        csv_path = write_csv(out_dir / "decision_times.csv", ["model", "interaction", "decision_ms"],
-                             ([m, i, t] for m, ts in times.items() for i, t in enumerate(ts)))
+        csv_path = write_csv(
+            out_dir / "decision_times.csv",
+            ["model", "interaction", "decision_ms"],
+            ([m, i, t] for m, ts in times.items() for i, t in enumerate(ts)),
+        )
         fig = plots.box_plot(
             {_title(m): ts for m, ts in times.items()},
             out_dir / "fig6_decision_time.png",
@@ -210,9 +219,17 @@ class Timing(Experiment[TimingRaw, TimingSummary]):
             "findings": summary.findings,
             "csv": [relative(csv_path, out_dir)],
             "figures": [{"title": "Fig. 6: decision time", "path": relative(fig, out_dir)}],
-            "tables": [{"title": "Decision time and model size" + (
-                " (LightGBM compiled: the same model compiled with lleaves, beyond the paper)"
-                if extra else ""), "markdown": "\n".join(lines)}],
+            "tables": [
+                {
+                    "title": "Decision time and model size"
+                    + (
+                        " (LightGBM compiled: the same model compiled with lleaves, beyond the paper)"
+                        if extra
+                        else ""
+                    ),
+                    "markdown": "\n".join(lines),
+                }
+            ],
         }
         return [csv_path, fig, self.write_section(summary, out_dir, section)]
 
@@ -295,8 +312,11 @@ def claims(s: dict[str, ModelTiming]) -> list[Claim]:
                 f"{RF_RATIO_BAND:g} of {RF_RATIO_PAPER:g} ({lo:.2f} .. {hi:.2f}), partly if RF is slower "
                 f"by at least {RF_RATIO_PARTIAL:g}x but outside that band, otherwise does not hold",
                 reason=f"ratio {ratio:.2f}"
-                + ("" if about or ratio < RF_RATIO_PARTIAL else
-                   f": RF is slower, but {'more' if ratio > hi else 'less'} than about 4x"),
+                + (
+                    ""
+                    if about or ratio < RF_RATIO_PARTIAL
+                    else f": RF is slower, but {'more' if ratio > hi else 'less'} than about 4x"
+                ),
             )
         )
         size = s["rf"]["size_mb"] / max(s["lgbm"]["size_mb"], 1e-12)

@@ -59,8 +59,7 @@ class Action(Plugin, ABC):
 
     description: ClassVar[str] = ""
     #: JSON Schema (an ``object`` schema) for the action's parameters.
-    parameters: ClassVar[dict[str, Any]] = {"type": "object", "properties": {},
-                                            "additionalProperties": False}
+    parameters: ClassVar[dict[str, Any]] = {"type": "object", "properties": {}, "additionalProperties": False}
     #: True for the 14 adaptive actions the decision module chooses from.
     adaptive: ClassVar[bool] = False
     #: Seconds of clock time :meth:`execute` may take before it is cancelled and its step fails

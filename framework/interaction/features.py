@@ -49,40 +49,154 @@ class Feature:
 
 def _build() -> tuple[Feature, ...]:
     f: list[Feature] = [
-        Feature("time_from_last_question", "time_from_last_question", "state", "float", 0, 1,
-                "time since the user's last question in the round, scaled to the round; 1 if none"),
-        Feature("number_of_question_asked", "number_of_question_asked", "state", "int", 0, 20,
-                "questions the user asked in the round"),
-        Feature("time_from_last_event", "time_from_last_event", "state", "float", 0, 1,
-                "time since the last user event in the round, scaled to the round"),
-        Feature("silence_detected", "silence_detected", "state", "binary", 0, 1,
-                "the user fell silent long enough to end the round"),
-        Feature("user_speech_time", "user_speech_time", "state", "float", 0, 1,
-                f"seconds the user spoke, divided by {MAX_SPEECH_S:g} and capped at 1"),
+        Feature(
+            "time_from_last_question",
+            "time_from_last_question",
+            "state",
+            "float",
+            0,
+            1,
+            "time since the user's last question in the round, scaled to the round; 1 if none",
+        ),
+        Feature(
+            "number_of_question_asked",
+            "number_of_question_asked",
+            "state",
+            "int",
+            0,
+            20,
+            "questions the user asked in the round",
+        ),
+        Feature(
+            "time_from_last_event",
+            "time_from_last_event",
+            "state",
+            "float",
+            0,
+            1,
+            "time since the last user event in the round, scaled to the round",
+        ),
+        Feature(
+            "silence_detected",
+            "silence_detected",
+            "state",
+            "binary",
+            0,
+            1,
+            "the user fell silent long enough to end the round",
+        ),
+        Feature(
+            "user_speech_time",
+            "user_speech_time",
+            "state",
+            "float",
+            0,
+            1,
+            f"seconds the user spoke, divided by {MAX_SPEECH_S:g} and capped at 1",
+        ),
     ]
-    f += [Feature(f"emotion_{e}", "emotion", "state", "float", 0, 1,
-                  f"share of {e} among the top 3 emotions observed") for e in EMOTIONS]
-    f += [Feature(f"gaze_looking_on_{g}", "gaze_looking_on", "state", "float", 0, 1,
-                  f"share of gaze samples towards {g}") for g in GAZE_DIRECTIONS]
-    f += [Feature(f"robot_gaze_strategy_{s}", "robot_gaze_strategy", "state", "binary", 0, 1,
-                  f"robot gaze strategy is {s}") for s in GAZE_STRATEGIES]
+    f += [
+        Feature(
+            f"emotion_{e}",
+            "emotion",
+            "state",
+            "float",
+            0,
+            1,
+            f"share of {e} among the top 3 emotions observed",
+        )
+        for e in EMOTIONS
+    ]
+    f += [
+        Feature(
+            f"gaze_looking_on_{g}",
+            "gaze_looking_on",
+            "state",
+            "float",
+            0,
+            1,
+            f"share of gaze samples towards {g}",
+        )
+        for g in GAZE_DIRECTIONS
+    ]
+    f += [
+        Feature(
+            f"robot_gaze_strategy_{s}",
+            "robot_gaze_strategy",
+            "state",
+            "binary",
+            0,
+            1,
+            f"robot gaze strategy is {s}",
+        )
+        for s in GAZE_STRATEGIES
+    ]
     for attr in ("volume", "speech_rate", "pitch"):
-        f += [Feature(f"robot_state_{attr}_{lv}", "robot_state", "state", "binary", 0, 1,
-                      f"robot {attr} level is {lv}") for lv in LEVELS]
-    f += [Feature(f"robot_state_gesture_{g}", "robot_state", "state", "binary", 0, 1,
-                  f"robot gesture style is {g}") for g in GESTURE_STYLES]
-    f += [Feature("robot_state_movements_on", "robot_state", "state", "binary", 0, 1,
-                  "robot body movements are on"),
-          Feature("robot_state_gaze_on", "robot_state", "state", "binary", 0, 1,
-                  "robot gaze behaviour is on")]
-    f += [Feature(f"triggered_events_{e}", "triggered_events", "state", "binary", 0, 1,
-                  f"event {e} happened in the round") for e in TRIGGERED_EVENTS]
-    f.append(Feature("action", "action", "action", "category", 0, len(ADAPTIVE_ACTIONS) - 1,
-                     "index of the robot's adaptive action in ADAPTIVE_ACTIONS"))
-    f += [Feature(f"after_emotion_{e}", "after_emotion", "after", "float", 0, 1,
-                  f"share of {e} after the action") for e in EMOTIONS]
-    f += [Feature(f"after_gaze_looking_on_{g}", "after_gaze_looking_on", "after", "float", 0, 1,
-                  f"share of gaze towards {g} after the action") for g in GAZE_DIRECTIONS]
+        f += [
+            Feature(
+                f"robot_state_{attr}_{lv}",
+                "robot_state",
+                "state",
+                "binary",
+                0,
+                1,
+                f"robot {attr} level is {lv}",
+            )
+            for lv in LEVELS
+        ]
+    f += [
+        Feature(
+            f"robot_state_gesture_{g}", "robot_state", "state", "binary", 0, 1, f"robot gesture style is {g}"
+        )
+        for g in GESTURE_STYLES
+    ]
+    f += [
+        Feature(
+            "robot_state_movements_on", "robot_state", "state", "binary", 0, 1, "robot body movements are on"
+        ),
+        Feature("robot_state_gaze_on", "robot_state", "state", "binary", 0, 1, "robot gaze behaviour is on"),
+    ]
+    f += [
+        Feature(
+            f"triggered_events_{e}",
+            "triggered_events",
+            "state",
+            "binary",
+            0,
+            1,
+            f"event {e} happened in the round",
+        )
+        for e in TRIGGERED_EVENTS
+    ]
+    f.append(
+        Feature(
+            "action",
+            "action",
+            "action",
+            "category",
+            0,
+            len(ADAPTIVE_ACTIONS) - 1,
+            "index of the robot's adaptive action in ADAPTIVE_ACTIONS",
+        )
+    )
+    f += [
+        Feature(
+            f"after_emotion_{e}", "after_emotion", "after", "float", 0, 1, f"share of {e} after the action"
+        )
+        for e in EMOTIONS
+    ]
+    f += [
+        Feature(
+            f"after_gaze_looking_on_{g}",
+            "after_gaze_looking_on",
+            "after",
+            "float",
+            0,
+            1,
+            f"share of gaze towards {g} after the action",
+        )
+        for g in GAZE_DIRECTIONS
+    ]
     return tuple(f)
 
 
@@ -121,16 +235,18 @@ def after_vector(obs: RoundObservation) -> np.ndarray:
     return np.concatenate([obs.emotion_vector(), obs.gaze_vector()])
 
 
-def sample_vector(before: RoundObservation, robot: ExpressiveState, action: str,
-                  after: RoundObservation) -> np.ndarray:
+def sample_vector(
+    before: RoundObservation, robot: ExpressiveState, action: str, after: RoundObservation
+) -> np.ndarray:
     """All 51 columns: state before (with the robot's state when it chose), action, after."""
-    return np.concatenate([state_vector(before, robot),
-                           [float(ADAPTIVE_ACTIONS.index(action))],
-                           after_vector(after)])
+    return np.concatenate(
+        [state_vector(before, robot), [float(ADAPTIVE_ACTIONS.index(action))], after_vector(after)]
+    )
 
 
-def candidate_matrix(state: Sequence[float] | np.ndarray,
-                     actions: Sequence[str] = ADAPTIVE_ACTIONS) -> np.ndarray:
+def candidate_matrix(
+    state: Sequence[float] | np.ndarray, actions: Sequence[str] = ADAPTIVE_ACTIONS
+) -> np.ndarray:
     """Rows ``state + action`` (38 columns) for every candidate action: one batched model call.
 
     User models predict the reaction label from the state and the action (the 'after' columns
@@ -167,11 +283,14 @@ def _decode_robot(col: Mapping[str, float]) -> ExpressiveState:
         return max(values, key=lambda x: col[f"{prefix}{x}"])  # the first of equal maxima
 
     return ExpressiveState(
-        volume=onehot("robot_state_volume_", LEVELS), speech_rate=onehot("robot_state_speech_rate_", LEVELS),
+        volume=onehot("robot_state_volume_", LEVELS),
+        speech_rate=onehot("robot_state_speech_rate_", LEVELS),
         pitch=onehot("robot_state_pitch_", LEVELS),
         gesture_style=onehot("robot_state_gesture_", GESTURE_STYLES),
-        movements=col["robot_state_movements_on"] >= 0.5, gaze=col["robot_state_gaze_on"] >= 0.5,
-        gaze_strategy=onehot("robot_gaze_strategy_", GAZE_STRATEGIES))
+        movements=col["robot_state_movements_on"] >= 0.5,
+        gaze=col["robot_state_gaze_on"] >= 0.5,
+        gaze_strategy=onehot("robot_gaze_strategy_", GAZE_STRATEGIES),
+    )
 
 
 def _decode_observation(col: Mapping[str, float]) -> RoundObservation:
@@ -183,7 +302,8 @@ def _decode_observation(col: Mapping[str, float]) -> RoundObservation:
         user_speech_time=col["user_speech_time"],
         emotions=_shares(col, "emotion_", EMOTIONS),
         gaze=_shares(col, "gaze_looking_on_", GAZE_DIRECTIONS),
-        triggered={e: _round_half_up(col[f"triggered_events_{e}"]) for e in TRIGGERED_EVENTS})
+        triggered={e: _round_half_up(col[f"triggered_events_{e}"]) for e in TRIGGERED_EVENTS},
+    )
 
 
 def decode_state(state: Sequence[float] | np.ndarray) -> tuple[RoundObservation, ExpressiveState]:
@@ -198,15 +318,18 @@ def decode_robot(state: Sequence[float] | np.ndarray) -> ExpressiveState:
     return _decode_robot(_columns(state, STATE_NAMES))
 
 
-def split_sample(vec: Sequence[float] | np.ndarray
-                 ) -> tuple[RoundObservation, ExpressiveState, str, RoundObservation]:
+def split_sample(
+    vec: Sequence[float] | np.ndarray,
+) -> tuple[RoundObservation, ExpressiveState, str, RoundObservation]:
     """Invert :func:`sample_vector`: ``(before, robot_before, action, after)`` from 51 columns.
 
     The 'after' observation has only its emotion and gaze shares (the other after-columns are
     not part of a sample); used to explain a dataset row.
     """
     col = _columns(vec, FEATURE_NAMES)
-    after = RoundObservation(emotions=_shares(col, "after_emotion_", EMOTIONS),
-                             gaze=_shares(col, "after_gaze_looking_on_", GAZE_DIRECTIONS))
+    after = RoundObservation(
+        emotions=_shares(col, "after_emotion_", EMOTIONS),
+        gaze=_shares(col, "after_gaze_looking_on_", GAZE_DIRECTIONS),
+    )
     action = ADAPTIVE_ACTIONS[_round_half_up(col["action"])]
     return _decode_observation(col), _decode_robot(col), action, after

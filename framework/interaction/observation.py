@@ -135,7 +135,7 @@ def observe_round(events: Iterable[tuple[float, Event]], duration: float) -> Rou
     for key in [k for k in emotions if k not in EMOTIONS]:
         del emotions[key]
     n_gaze = sum(gaze.values())
-    gaze_shares = ({g: c / n_gaze for g, c in gaze.items()} if n_gaze else {"contact": 1.0})
+    gaze_shares = {g: c / n_gaze for g, c in gaze.items()} if n_gaze else {"contact": 1.0}
 
     def scaled(t: float | None) -> float:
         return 1.0 if t is None else min(1.0, max(0.0, (duration - t) / duration))

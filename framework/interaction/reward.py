@@ -18,10 +18,8 @@ from framework.core.events import EMOTIONS, GAZE_DIRECTIONS
 from framework.interaction.observation import RoundObservation
 
 #: The paper's alpha (emotions) and beta (gaze) coefficients.
-PAPER_ALPHA: dict[str, float] = dict(zip(EMOTIONS, (-6.75, -5.5, -10.0, 5.5, -2.5, 1.5, 4.0),
-                                         strict=True))
-PAPER_BETA: dict[str, float] = dict(zip(GAZE_DIRECTIONS, (4.0, -1.0, -1.75, 0.5, -3.625, -0.25),
-                                        strict=True))
+PAPER_ALPHA: dict[str, float] = dict(zip(EMOTIONS, (-6.75, -5.5, -10.0, 5.5, -2.5, 1.5, 4.0), strict=True))
+PAPER_BETA: dict[str, float] = dict(zip(GAZE_DIRECTIONS, (4.0, -1.0, -1.75, 0.5, -3.625, -0.25), strict=True))
 
 
 @dataclass(frozen=True)
@@ -32,12 +30,12 @@ class RewardFunction:
     beta: Mapping[str, float] = field(default_factory=lambda: dict(PAPER_BETA))
 
     def __post_init__(self) -> None:
-        for name, coeffs, keys in (("alpha", self.alpha, EMOTIONS),
-                                   ("beta", self.beta, GAZE_DIRECTIONS)):
+        for name, coeffs, keys in (("alpha", self.alpha, EMOTIONS), ("beta", self.beta, GAZE_DIRECTIONS)):
             unknown = set(coeffs) - set(keys)
             if unknown:
-                raise ConfigError(f"reward {name}: unknown keys {sorted(unknown)} "
-                                  f"(expected {', '.join(keys)})")
+                raise ConfigError(
+                    f"reward {name}: unknown keys {sorted(unknown)} (expected {', '.join(keys)})"
+                )
 
     @property
     def alpha_vector(self) -> np.ndarray:

@@ -34,8 +34,9 @@ MIN_SPEECH_S = 0.4
 SENTENCE_PAUSE_S = 0.25
 
 
-def speech_duration(text: str, speech_rate: str = "normal", *,
-                    words_per_minute: float | None = None) -> float:
+def speech_duration(
+    text: str, speech_rate: str = "normal", *, words_per_minute: float | None = None
+) -> float:
     """Seconds a robot needs to say ``text`` at a speech-rate level (or at ``words_per_minute``)."""
     words = len(text.split())
     pauses = sum(text.count(c) for c in ".?!")

@@ -62,17 +62,23 @@ N_INPUT = N_STATE + 1
 #: When an action leaves the robot's state unchanged: action -> (state column, value). An action
 #: is a no-op exactly when ``row[column] == value`` (``nothing`` always is; see tests).
 _NOOP_WHEN: dict[str, tuple[str, float]] = {
-    "louder": ("robot_state_volume_high", 1.0), "quieter": ("robot_state_volume_low", 1.0),
+    "louder": ("robot_state_volume_high", 1.0),
+    "quieter": ("robot_state_volume_low", 1.0),
     "gesture_normal": ("robot_state_gesture_normal", 1.0),
     "gesture_calm": ("robot_state_gesture_calm", 1.0),
     "gesture_vivid": ("robot_state_gesture_vivid", 1.0),
-    "faster": ("robot_state_speech_rate_high", 1.0), "slower": ("robot_state_speech_rate_low", 1.0),
-    "pitch_higher": ("robot_state_pitch_high", 1.0), "pitch_lower": ("robot_state_pitch_low", 1.0),
-    "movements_on": ("robot_state_movements_on", 1.0), "movements_off": ("robot_state_movements_on", 0.0),
-    "gaze_on": ("robot_state_gaze_on", 1.0), "gaze_off": ("robot_state_gaze_on", 0.0),
+    "faster": ("robot_state_speech_rate_high", 1.0),
+    "slower": ("robot_state_speech_rate_low", 1.0),
+    "pitch_higher": ("robot_state_pitch_high", 1.0),
+    "pitch_lower": ("robot_state_pitch_low", 1.0),
+    "movements_on": ("robot_state_movements_on", 1.0),
+    "movements_off": ("robot_state_movements_on", 0.0),
+    "gaze_on": ("robot_state_gaze_on", 1.0),
+    "gaze_off": ("robot_state_gaze_on", 0.0),
 }
-_NOOP_COL = np.array([STATE_NAMES.index(_NOOP_WHEN[a][0]) if a in _NOOP_WHEN else 0
-                      for a in ADAPTIVE_ACTIONS], dtype=np.int64)
+_NOOP_COL = np.array(
+    [STATE_NAMES.index(_NOOP_WHEN[a][0]) if a in _NOOP_WHEN else 0 for a in ADAPTIVE_ACTIONS], dtype=np.int64
+)
 _NOTHING = ADAPTIVE_ACTIONS.index("nothing")
 _NOOP_VAL = np.array([_NOOP_WHEN[a][1] if a in _NOOP_WHEN else np.nan for a in ADAPTIVE_ACTIONS])
 
@@ -98,8 +104,9 @@ class OptimisticModel(UserModel):
 
     name = "optimistic"
 
-    def __init__(self, model: UserModel | None = None, counts: np.ndarray | None = None,
-                 exploration: float = 0.5) -> None:
+    def __init__(
+        self, model: UserModel | None = None, counts: np.ndarray | None = None, exploration: float = 0.5
+    ) -> None:
         self.model = model
         self.counts = counts
         self.exploration = exploration
@@ -175,8 +182,9 @@ class AdaptationConfig:
 
     def __post_init__(self) -> None:
         if self.strategy not in STRATEGIES:
-            raise ConfigError(f"unknown adaptation strategy {self.strategy!r} "
-                              f"(known: {', '.join(STRATEGIES)})")
+            raise ConfigError(
+                f"unknown adaptation strategy {self.strategy!r} (known: {', '.join(STRATEGIES)})"
+            )
         if self.base_samples < 0 or self.new_weight < 0 or self.base_weight < 0 or self.exploration < 0:
             raise ConfigError("adaptation sizes and weights must be non-negative")
 
@@ -186,16 +194,22 @@ class AdaptationConfig:
         opts = dict(options or {})
         unknown = sorted(set(opts) - known)
         if unknown:
-            raise ConfigError(f"unknown adaptation option(s) {', '.join(unknown)} "
-                              f"(known: {', '.join(sorted(known))})")
+            raise ConfigError(
+                f"unknown adaptation option(s) {', '.join(unknown)} (known: {', '.join(sorted(known))})"
+            )
         return cls(**opts)
 
 
 class Adapter:
     """Collects one person's samples and builds the adapted model after each talk."""
 
-    def __init__(self, base_model: UserModel, base: Dataset | None,
-                 config: AdaptationConfig | None = None, seed: int = 0) -> None:
+    def __init__(
+        self,
+        base_model: UserModel,
+        base: Dataset | None,
+        config: AdaptationConfig | None = None,
+        seed: int = 0,
+    ) -> None:
         self.base_model = base_model
         self.base = base
         self.config = config or AdaptationConfig()
@@ -243,13 +257,15 @@ class Adapter:
         idx = rng.integers(0, len(self.base), size=n)
         return self.base.model_inputs()[idx], encode_labels(self.base.y[idx])
 
-    def _training_set(self, Xn: np.ndarray, yn: np.ndarray,
-                      talk: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _training_set(
+        self, Xn: np.ndarray, yn: np.ndarray, talk: int
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         Xb, yb = self._bootstrap(talk)
         X = np.vstack([Xn, Xb])
         y = np.concatenate([yn, yb])
-        w = np.concatenate([np.full(len(yn), self.config.new_weight),
-                            np.full(len(yb), self.config.base_weight)])
+        w = np.concatenate(
+            [np.full(len(yn), self.config.new_weight), np.full(len(yb), self.config.base_weight)]
+        )
         return X, y, w
 
     def adapt(self, talk: int) -> UserModel:
@@ -266,8 +282,9 @@ class Adapter:
         strategy = self.config.strategy
         base = self.base_model
         if strategy in ("continue", "refit") and not isinstance(base, LightGBMModel):
-            log.warning("adaptation strategy %r needs a LightGBM model; %s retrains instead",
-                        strategy, base.name)
+            log.warning(
+                "adaptation strategy %r needs a LightGBM model; %s retrains instead", strategy, base.name
+            )
             strategy = "retrain"
         model: UserModel
         if strategy == "retrain":
@@ -278,8 +295,7 @@ class Adapter:
                 return self._for_decisions(self.current)
             X, y, w = self._training_set(talk_X, talk_y, talk)
             member = clone(base).fit(X, y, sample_weight=w)
-            previous = (self.current.members_ if isinstance(self.current, VotingEnsemble)
-                        else [self.current])
+            previous = self.current.members_ if isinstance(self.current, VotingEnsemble) else [self.current]
             model = VotingEnsemble.of([*previous, member])
         elif strategy == "continue":
             X, y, w = self._training_set(all_X, all_y, talk)
@@ -289,8 +305,7 @@ class Adapter:
             X, y, w = self._training_set(all_X, all_y, talk)
             assert isinstance(base, LightGBMModel)
             refit = copy.deepcopy(base)
-            refit._set_booster(base.booster_.refit(X, y, decay_rate=self.config.refit_decay,
-                                                   weight=w))
+            refit._set_booster(base.booster_.refit(X, y, decay_rate=self.config.refit_decay, weight=w))
             model = refit
         self.current = model
         self.talks_adapted += 1

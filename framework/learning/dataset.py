@@ -38,8 +38,10 @@ _INTEGRAL = frozenset(f.name for f in FEATURES if f.dtype in ("int", "binary", "
 
 
 def _empty_meta(n: int) -> dict[str, np.ndarray]:
-    return {m: (np.zeros(n, dtype=np.int64) if m in META_INT else np.full(n, "", dtype=object))
-            for m in META_COLUMNS}
+    return {
+        m: (np.zeros(n, dtype=np.int64) if m in META_INT else np.full(n, "", dtype=object))
+        for m in META_COLUMNS
+    }
 
 
 @dataclass
@@ -87,8 +89,11 @@ class Dataset:
         ps = list(parts)
         if not ps:
             return Dataset(np.zeros((0, N_FEATURES)), np.zeros(0, dtype=object))
-        return Dataset(np.vstack([p.X for p in ps]), np.concatenate([p.y for p in ps]),
-                       {k: np.concatenate([p.meta[k] for p in ps]) for k in META_COLUMNS})
+        return Dataset(
+            np.vstack([p.X for p in ps]),
+            np.concatenate([p.y for p in ps]),
+            {k: np.concatenate([p.meta[k] for p in ps]) for k in META_COLUMNS},
+        )
 
     def label_counts(self) -> dict[str, int]:
         return {lab: int(np.sum(self.y == lab)) for lab in LABELS}
@@ -182,13 +187,20 @@ def read_dataset(path: str | Path) -> Dataset:
     for j, name in enumerate(header):
         expected = HEADER[j] if j < len(HEADER) else None
         if name != expected:  # the file's content is not echoed: it may not be a dataset at all
-            what = (f"column {j + 1} is one too many" if expected is None
-                    else f"column {j + 1} is not {expected!r}")
-            raise DatasetError(f"{p}:1:{offsets[j]}: {what} (the header must be the 51 features, "
-                               f"'label', then {', '.join('meta_' + m for m in META_COLUMNS)})")
+            what = (
+                f"column {j + 1} is one too many"
+                if expected is None
+                else f"column {j + 1} is not {expected!r}"
+            )
+            raise DatasetError(
+                f"{p}:1:{offsets[j]}: {what} (the header must be the 51 features, "
+                f"'label', then {', '.join('meta_' + m for m in META_COLUMNS)})"
+            )
     if len(header) < len(HEADER):
-        raise DatasetError(f"{p}:1:{len(lines[0]) + 1}: header has {len(header)} columns, expected "
-                           f"{len(HEADER)} (missing {HEADER[len(header)]!r})")
+        raise DatasetError(
+            f"{p}:1:{len(lines[0]) + 1}: header has {len(header)} columns, expected "
+            f"{len(HEADER)} (missing {HEADER[len(header)]!r})"
+        )
     rows = lines[1:]
     n = len(rows)
     X = np.empty((n, N_FEATURES), dtype=np.float64)
@@ -208,12 +220,16 @@ def read_dataset(path: str | Path) -> Dataset:
                 v = float("nan")
             feat = FEATURES[j]
             if not np.isfinite(v) or v < feat.low - 1e-9 or v > feat.high + 1e-9:
-                raise DatasetError(f"{p}:{lineno}:{offs[j]}: {feat.name} = {_cell(cells[j])} (expected a "
-                                   f"number in [{feat.low:g}, {feat.high:g}])")
+                raise DatasetError(
+                    f"{p}:{lineno}:{offs[j]}: {feat.name} = {_cell(cells[j])} (expected a "
+                    f"number in [{feat.low:g}, {feat.high:g}])"
+                )
             X[i, j] = v
         if cells[lab_i] not in LABELS:
-            raise DatasetError(f"{p}:{lineno}:{offs[lab_i]}: label = {_cell(cells[lab_i])} (expected one of "
-                               f"{', '.join(LABELS)})")
+            raise DatasetError(
+                f"{p}:{lineno}:{offs[lab_i]}: label = {_cell(cells[lab_i])} (expected one of "
+                f"{', '.join(LABELS)})"
+            )
         y[i] = cells[lab_i]
         for k, m in enumerate(META_COLUMNS):
             j = lab_i + 1 + k
@@ -223,8 +239,9 @@ def read_dataset(path: str | Path) -> Dataset:
                 except ValueError:
                     v_int = None
                 if v_int is None or not _INT64[0] <= v_int <= _INT64[1]:
-                    raise DatasetError(f"{p}:{lineno}:{offs[j]}: meta_{m} = {_cell(cells[j])} "
-                                       "(expected a 64-bit integer)")
+                    raise DatasetError(
+                        f"{p}:{lineno}:{offs[j]}: meta_{m} = {_cell(cells[j])} (expected a 64-bit integer)"
+                    )
                 meta[m][i] = v_int
             else:
                 meta[m][i] = cells[j]
@@ -233,8 +250,9 @@ def read_dataset(path: str | Path) -> Dataset:
     return Dataset(X, y, meta)
 
 
-def dataset_from_rows(rows: Sequence[np.ndarray], labels: Sequence[str],
-                      meta: Mapping[str, Sequence[object]]) -> Dataset:
+def dataset_from_rows(
+    rows: Sequence[np.ndarray], labels: Sequence[str], meta: Mapping[str, Sequence[object]]
+) -> Dataset:
     """Build a dataset from per-sample vectors, labels and metadata lists."""
     X = np.vstack(rows) if rows else np.zeros((0, N_FEATURES))
     return Dataset(X, np.asarray(labels, dtype=object), {k: np.asarray(v) for k, v in meta.items()})

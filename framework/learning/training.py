@@ -55,15 +55,18 @@ class TrainingResult:
     test_index: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
 
 
-def split_dataset(ds: Dataset, *, test_size: float = TEST_SIZE,
-                  seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+def split_dataset(
+    ds: Dataset, *, test_size: float = TEST_SIZE, seed: int = 0
+) -> tuple[np.ndarray, np.ndarray]:
     """Row indices (train, test): stratified by label, grouped by simulation, seeded."""
     groups = ds.groups
     n_groups = len(np.unique(groups))
     n_splits = max(2, int(round(1.0 / test_size)))
     if n_groups < n_splits:
-        raise DatasetError(f"dataset has {n_groups} simulation(s); a grouped {test_size:.0%} test "
-                           f"split needs at least {n_splits}")
+        raise DatasetError(
+            f"dataset has {n_groups} simulation(s); a grouped {test_size:.0%} test "
+            f"split needs at least {n_splits}"
+        )
     y = encode_labels(ds.y)
     splitter = StratifiedGroupKFold(n_splits=n_splits, shuffle=True, random_state=seed)
     train, test = next(splitter.split(np.zeros(len(ds)), y, groups))
@@ -94,9 +97,18 @@ def with_seed(name: str, params: dict[str, Any], seed: int) -> dict[str, Any]:
     return out
 
 
-def train_model(ds: Dataset, model: str, params: dict[str, Any] | None = None, *,
-                outliers: str = "none", seed: int = 0, test_size: float | None = TEST_SIZE,
-                source: str = "", transition: bool = True, reporter: Reporter = SILENT) -> TrainingResult:
+def train_model(
+    ds: Dataset,
+    model: str,
+    params: dict[str, Any] | None = None,
+    *,
+    outliers: str = "none",
+    seed: int = 0,
+    test_size: float | None = TEST_SIZE,
+    source: str = "",
+    transition: bool = True,
+    reporter: Reporter = SILENT,
+) -> TrainingResult:
     """Train ``model`` on the training split of ``ds`` (all of it if ``test_size`` is None).
 
     Outlier removal (``if``, ``lof``, ``ocsvm``) filters the training rows only. With
@@ -122,10 +134,16 @@ def train_model(ds: Dataset, model: str, params: dict[str, Any] | None = None, *
     seconds = time.perf_counter() - t0
     metrics = evaluate(estimator, X[test_idx], y[test_idx]) if len(test_idx) else None
     meta: dict[str, Any] = {
-        "dataset": source, "rows": len(ds), "train_rows": int(len(filtered.y)),
-        "test_rows": int(len(test_idx)), "simulations": int(len(np.unique(ds.groups))),
-        "seed": seed, "outliers": outliers, "outliers_removed": filtered.removed,
-        "train_seconds": round(seconds, 3), "label_counts": ds.label_counts(),
+        "dataset": source,
+        "rows": len(ds),
+        "train_rows": int(len(filtered.y)),
+        "test_rows": int(len(test_idx)),
+        "simulations": int(len(np.unique(ds.groups))),
+        "seed": seed,
+        "outliers": outliers,
+        "outliers_removed": filtered.removed,
+        "train_seconds": round(seconds, 3),
+        "label_counts": ds.label_counts(),
         "metrics": metrics.to_dict() if metrics else None,
     }
     if transition:

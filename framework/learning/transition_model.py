@@ -37,11 +37,13 @@ N_ACTIONS = len(ADAPTIVE_ACTIONS)
 EMOTION_COLS = np.array([STATE_NAMES.index(f"emotion_{e}") for e in EMOTIONS])
 GAZE_COLS = np.array([STATE_NAMES.index(f"gaze_looking_on_{g}") for g in GAZE_DIRECTIONS])
 #: Robot columns: not learned, they follow ExpressiveState.apply.
-ROBOT_COLS = np.array([i for i, n in enumerate(STATE_NAMES)
-                       if n.startswith(("robot_state_", "robot_gaze_strategy_"))])
+ROBOT_COLS = np.array(
+    [i for i, n in enumerate(STATE_NAMES) if n.startswith(("robot_state_", "robot_gaze_strategy_"))]
+)
 #: The user's other columns, learned from the next round's "before" part.
-OTHER_USER_COLS = np.array([i for i in range(N_STATE) if i not in set(EMOTION_COLS) | set(GAZE_COLS)
-                            | set(ROBOT_COLS)])
+OTHER_USER_COLS = np.array(
+    [i for i in range(N_STATE) if i not in set(EMOTION_COLS) | set(GAZE_COLS) | set(ROBOT_COLS)]
+)
 SHARE_COLS = np.concatenate([EMOTION_COLS, GAZE_COLS])
 TARGET_COLS = np.concatenate([SHARE_COLS, OTHER_USER_COLS])
 
@@ -59,10 +61,14 @@ def _robot_tables() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Every robot state (972) by id: its columns, and the id after each action."""
     import itertools
 
-    states = [ExpressiveState(volume=v, speech_rate=r, pitch=p, gesture_style=g, movements=m, gaze=z,
-                              gaze_strategy=st)
-              for v, r, p, g, m, z, st in itertools.product(LEVELS, LEVELS, LEVELS, GESTURE_STYLES,
-                                                           (False, True), (False, True), GAZE_STRATEGIES)]
+    states = [
+        ExpressiveState(
+            volume=v, speech_rate=r, pitch=p, gesture_style=g, movements=m, gaze=z, gaze_strategy=st
+        )
+        for v, r, p, g, m, z, st in itertools.product(
+            LEVELS, LEVELS, LEVELS, GESTURE_STYLES, (False, True), (False, True), GAZE_STRATEGIES
+        )
+    ]
     index = {st: i for i, st in enumerate(states)}
     cols = np.array([encode_robot(st) for st in states])
     nxt = np.array([[index[st.apply(a)] for a in ADAPTIVE_ACTIONS] for st in states], dtype=np.int64)
@@ -82,8 +88,12 @@ def _group_codes(robot_cols: np.ndarray) -> np.ndarray:
     def idx(prefix: str) -> list[int]:
         return [i for i, n in enumerate(names) if n.startswith(prefix)]
 
-    groups = [idx("robot_state_volume_"), idx("robot_state_speech_rate_"), idx("robot_state_pitch_"),
-              idx("robot_state_gesture_")]
+    groups = [
+        idx("robot_state_volume_"),
+        idx("robot_state_speech_rate_"),
+        idx("robot_state_pitch_"),
+        idx("robot_state_gesture_"),
+    ]
     codes = [np.argmax(robot_cols[:, g], axis=1) for g in groups]
     codes.append((robot_cols[:, names.index("robot_state_movements_on")] > 0.5).astype(np.int64))
     codes.append((robot_cols[:, names.index("robot_state_gaze_on")] > 0.5).astype(np.int64))
@@ -126,10 +136,12 @@ def transition_targets(ds: Dataset) -> tuple[np.ndarray, np.ndarray, np.ndarray,
     has_next[:-1] = (sims[:-1] == sims[1:]) & (rounds[1:] == rounds[:-1] + 1)
     idx = np.nonzero(has_next)[0]
     if len(idx) == 0:
-        raise DatasetError("dataset has no consecutive rounds of one simulation; a transition model "
-                           "needs them (meta_sim_id, meta_round)")
+        raise DatasetError(
+            "dataset has no consecutive rounds of one simulation; a transition model "
+            "needs them (meta_sim_id, meta_round)"
+        )
     after_cols = np.array([list(AFTER_NAMES).index(f"after_{STATE_NAMES[c]}") for c in SHARE_COLS])
-    shares = Xs[idx][:, ACTION_INDEX + 1:][:, after_cols]
+    shares = Xs[idx][:, ACTION_INDEX + 1 :][:, after_cols]
     others = Xs[idx + 1][:, OTHER_USER_COLS]
     return (Xs[idx, :N_STATE], Xs[idx, ACTION_INDEX], np.hstack([shares, others]), sims[idx])
 
@@ -165,15 +177,16 @@ class TransitionModel:
         raw = self._raw(states, actions.astype(np.int64))
         nxt = states.copy()
         k_e, k_g = len(EMOTION_COLS), len(GAZE_COLS)
-        for cols, block in ((EMOTION_COLS, raw[:, :k_e]), (GAZE_COLS, raw[:, k_e:k_e + k_g])):
+        for cols, block in ((EMOTION_COLS, raw[:, :k_e]), (GAZE_COLS, raw[:, k_e : k_e + k_g])):
             block = np.clip(block, 0.0, 1.0)
             total = block.sum(axis=1, keepdims=True)
             uniform = np.full_like(block, 1.0 / block.shape[1])
             nxt[:, cols] = np.where(total > 1e-9, block / np.maximum(total, 1e-9), uniform)
-        others = raw[:, k_e + k_g:]
+        others = raw[:, k_e + k_g :]
         lows = np.array([0.0] * len(OTHER_USER_COLS))
-        highs = np.array([20.0 if STATE_NAMES[c] == "number_of_question_asked" else 1.0
-                          for c in OTHER_USER_COLS])
+        highs = np.array(
+            [20.0 if STATE_NAMES[c] == "number_of_question_asked" else 1.0 for c in OTHER_USER_COLS]
+        )
         nxt[:, OTHER_USER_COLS] = np.clip(others, lows, highs)
         nxt[:, ROBOT_COLS] = apply_robot_actions(states, actions)
         return nxt
@@ -186,10 +199,10 @@ class TransitionModel:
             c = self.coef_
             n_r, n_s = len(ROBOT_COLS), len(SHARE_COLS)
             i = 1 + N_STATE
-            self._w0 = c[: i]
-            self._wa = c[i: i + N_ACTIONS]
-            cr = c[i + N_ACTIONS: i + N_ACTIONS + N_ACTIONS * n_r].reshape(N_ACTIONS, n_r, -1)
-            cs = c[i + N_ACTIONS + N_ACTIONS * n_r:].reshape(N_ACTIONS, n_s, -1)
+            self._w0 = c[:i]
+            self._wa = c[i : i + N_ACTIONS]
+            cr = c[i + N_ACTIONS : i + N_ACTIONS + N_ACTIONS * n_r].reshape(N_ACTIONS, n_r, -1)
+            cs = c[i + N_ACTIONS + N_ACTIONS * n_r :].reshape(N_ACTIONS, n_s, -1)
             self._wx = np.concatenate([cr, cs], axis=1)  # (actions, robot+shares, targets)
             self._cross_cols = np.concatenate([ROBOT_COLS, SHARE_COLS])
             self._split_for = self.coef_
@@ -200,8 +213,13 @@ class TransitionModel:
     def to_dict(self) -> dict[str, Any]:
         if self.coef_ is None:
             raise RuntimeError("TransitionModel is not fitted")
-        return {"kind": "ridge", "alpha": self.alpha, "r2": self.r2_,
-                "shape": list(self.coef_.shape), "coef": self.coef_.ravel().tolist()}
+        return {
+            "kind": "ridge",
+            "alpha": self.alpha,
+            "r2": self.r2_,
+            "shape": list(self.coef_.shape),
+            "coef": self.coef_.ravel().tolist(),
+        }
 
     @classmethod
     def from_dict(cls, d: dict[str, Any], source: str = "model file") -> TransitionModel:
@@ -212,8 +230,7 @@ class TransitionModel:
             raise ModelFileError(f"{source}: corrupt transition model ({exc})") from None
         expected = (design_matrix(np.zeros((1, N_STATE)), np.zeros(1)).shape[1], len(TARGET_COLS))
         if coef.shape != expected:
-            raise ModelFileError(f"{source}: transition model has shape {coef.shape}, expected "
-                                 f"{expected}")
+            raise ModelFileError(f"{source}: transition model has shape {coef.shape}, expected {expected}")
         if not np.all(np.isfinite(coef)):
             raise ModelFileError(f"{source}: transition model has coefficients that are not finite")
         model.coef_ = coef
@@ -224,14 +241,25 @@ class TransitionModel:
 # --------------------------------------------------------------------------- the robot's state space
 #: The robot's expressive attributes as one-hot groups, in :data:`ROBOT_COLS`-independent order.
 ROBOT_GROUPS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    ("volume", LEVELS), ("speech_rate", LEVELS), ("pitch", LEVELS), ("gesture", GESTURE_STYLES),
-    ("movements", ("off", "on")), ("gaze", ("off", "on")))
+    ("volume", LEVELS),
+    ("speech_rate", LEVELS),
+    ("pitch", LEVELS),
+    ("gesture", GESTURE_STYLES),
+    ("movements", ("off", "on")),
+    ("gaze", ("off", "on")),
+)
 
 
 def robot_levels(robot: ExpressiveState) -> tuple[int, ...]:
     """The level index of each of :data:`ROBOT_GROUPS` for an expressive state."""
-    return (LEVELS.index(robot.volume), LEVELS.index(robot.speech_rate), LEVELS.index(robot.pitch),
-            GESTURE_STYLES.index(robot.gesture_style), int(robot.movements), int(robot.gaze))
+    return (
+        LEVELS.index(robot.volume),
+        LEVELS.index(robot.speech_rate),
+        LEVELS.index(robot.pitch),
+        GESTURE_STYLES.index(robot.gesture_style),
+        int(robot.movements),
+        int(robot.gaze),
+    )
 
 
 class RobotSpace:
@@ -250,13 +278,23 @@ class RobotSpace:
 
         self.gaze_strategy = gaze_strategy
         self.states: tuple[ExpressiveState, ...] = tuple(
-            ExpressiveState(volume=v, speech_rate=r, pitch=p, gesture_style=g, movements=m, gaze=z,
-                            gaze_strategy=gaze_strategy)
-            for v, r, p, g, m, z in itertools.product(LEVELS, LEVELS, LEVELS, GESTURE_STYLES,
-                                                      (False, True), (False, True)))
+            ExpressiveState(
+                volume=v,
+                speech_rate=r,
+                pitch=p,
+                gesture_style=g,
+                movements=m,
+                gaze=z,
+                gaze_strategy=gaze_strategy,
+            )
+            for v, r, p, g, m, z in itertools.product(
+                LEVELS, LEVELS, LEVELS, GESTURE_STYLES, (False, True), (False, True)
+            )
+        )
         self._index = {s: i for i, s in enumerate(self.states)}
-        self.next = np.array([[self._index[s.apply(a)] for a in ADAPTIVE_ACTIONS] for s in self.states],
-                             dtype=np.int64)
+        self.next = np.array(
+            [[self._index[s.apply(a)] for a in ADAPTIVE_ACTIONS] for s in self.states], dtype=np.int64
+        )
         self.changed = self.next != np.arange(len(self.states))[:, None]
         self.levels = np.array([robot_levels(s) for s in self.states], dtype=np.int64)
         self.onehot = robot_onehot(self.levels)
@@ -309,8 +347,9 @@ USER_COLS = np.array([i for i in range(N_STATE) if i not in set(ROBOT_COLS)])
 N_STRATEGIES = len(GAZE_STRATEGIES)
 
 
-def level_features(user: np.ndarray, levels: np.ndarray, strategy: np.ndarray,
-                   changed: np.ndarray) -> np.ndarray:
+def level_features(
+    user: np.ndarray, levels: np.ndarray, strategy: np.ndarray, changed: np.ndarray
+) -> np.ndarray:
     """The level model's design matrix (see :class:`LevelModel`).
 
     ``user``: (n, 22) user columns of the state *before* the action (:data:`USER_COLS`);
@@ -319,15 +358,29 @@ def level_features(user: np.ndarray, levels: np.ndarray, strategy: np.ndarray,
     """
     n = levels.shape[0]
     oh = robot_onehot(levels)
-    pairs = [(oh[:, _GROUP_OFFSETS[i]:_GROUP_OFFSETS[i] + _GROUP_SIZES[i], None]
-              * oh[:, None, _GROUP_OFFSETS[j]:_GROUP_OFFSETS[j] + _GROUP_SIZES[j]]).reshape(n, -1)
-             for i, j in _PAIRS]
+    pairs = [
+        (
+            oh[:, _GROUP_OFFSETS[i] : _GROUP_OFFSETS[i] + _GROUP_SIZES[i], None]
+            * oh[:, None, _GROUP_OFFSETS[j] : _GROUP_OFFSETS[j] + _GROUP_SIZES[j]]
+        ).reshape(n, -1)
+        for i, j in _PAIRS
+    ]
     strat = np.zeros((n, N_STRATEGIES))
     strat[np.arange(n), np.asarray(strategy, dtype=np.int64)] = 1.0
     gaze_on = oh[:, _GROUP_OFFSETS[5] + 1]
     ch = np.asarray(changed, dtype=np.float64).reshape(n, 1)
-    return np.hstack([np.ones((n, 1)), np.asarray(user, dtype=np.float64).reshape(n, -1), strat,
-                      strat * gaze_on[:, None], oh, *pairs, ch, (1.0 - ch) * oh])
+    return np.hstack(
+        [
+            np.ones((n, 1)),
+            np.asarray(user, dtype=np.float64).reshape(n, -1),
+            strat,
+            strat * gaze_on[:, None],
+            oh,
+            *pairs,
+            ch,
+            (1.0 - ch) * oh,
+        ]
+    )
 
 
 def _n_level_features() -> int:
@@ -365,7 +418,7 @@ class LevelModel:
         self.alpha = alpha
         self.coef_: np.ndarray | None = None
         self.resid_cov_: np.ndarray | None = None
-        self.leverage_: np.ndarray | None = None   # (strategies, 324, 2): robot-part leverage
+        self.leverage_: np.ndarray | None = None  # (strategies, 324, 2): robot-part leverage
         self.r2_: float | None = None
         self._tables: dict[str, np.ndarray] = {}
 
@@ -374,11 +427,12 @@ class LevelModel:
     def training_rows(ds: Dataset) -> tuple[np.ndarray, np.ndarray]:
         """(design matrix, 13 after-shares) of every sample of ``ds``."""
         X = ds.X
-        return LevelModel.rows_from_samples(X[:, :N_STATE], X[:, ACTION_INDEX], X[:, ACTION_INDEX + 1:])
+        return LevelModel.rows_from_samples(X[:, :N_STATE], X[:, ACTION_INDEX], X[:, ACTION_INDEX + 1 :])
 
     @staticmethod
-    def rows_from_samples(states: np.ndarray, actions: np.ndarray,
-                          after: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def rows_from_samples(
+        states: np.ndarray, actions: np.ndarray, after: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Design matrix and targets from states (n, 37), actions (n,) and after columns (n, 13)."""
         states = np.asarray(states, dtype=np.float64).reshape(-1, N_STATE)
         actions = np.asarray(actions).reshape(-1).astype(np.int64)
@@ -409,7 +463,7 @@ class LevelModel:
         self.resid_cov_ = (resid * w[:, None]).T @ resid / max(wsum, 1e-12)
         mean = (w[:, None] * Y).sum(axis=0) / max(wsum, 1e-12)
         ss_tot = float((w[:, None] * (Y - mean) ** 2).sum())
-        self.r2_ = 1.0 - float((w[:, None] * resid ** 2).sum()) / ss_tot if ss_tot > 0 else 0.0
+        self.r2_ = 1.0 - float((w[:, None] * resid**2).sum()) / ss_tot if ss_tot > 0 else 0.0
         # var(w . y_hat(s)) = (w' C w) * x_s' G^-1 x_s for a robot state's features x_s (the user
         # part held at its weighted mean), G the regularised weighted Gram matrix
         ubar = (w[:, None] * A[:, 1:_N_USER_FEATURES]).sum(axis=0) / max(wsum, 1e-12)
@@ -426,8 +480,12 @@ class LevelModel:
     @staticmethod
     def _state_rows(space: RobotSpace, user: np.ndarray, strategy: int, changed: int) -> np.ndarray:
         n = len(space)
-        return level_features(np.repeat(np.asarray(user).reshape(1, -1), n, axis=0), space.levels,
-                              np.full(n, strategy), np.full(n, changed))
+        return level_features(
+            np.repeat(np.asarray(user).reshape(1, -1), n, axis=0),
+            space.levels,
+            np.full(n, strategy),
+            np.full(n, changed),
+        )
 
     # ------------------------------------------------------------------ prediction
     def share_table(self, gaze_strategy: str) -> np.ndarray:
@@ -477,9 +535,15 @@ class LevelModel:
     def to_dict(self) -> dict[str, Any]:
         if self.coef_ is None or self.resid_cov_ is None or self.leverage_ is None:
             raise RuntimeError("LevelModel is not fitted")
-        return {"kind": "level-ridge", "alpha": self.alpha, "r2": self.r2_, "shape": list(self.coef_.shape),
-                "coef": self.coef_.ravel().tolist(), "resid_cov": self.resid_cov_.ravel().tolist(),
-                "leverage": self.leverage_.ravel().tolist()}
+        return {
+            "kind": "level-ridge",
+            "alpha": self.alpha,
+            "r2": self.r2_,
+            "shape": list(self.coef_.shape),
+            "coef": self.coef_.ravel().tolist(),
+            "resid_cov": self.resid_cov_.ravel().tolist(),
+            "leverage": self.leverage_.ravel().tolist(),
+        }
 
     @classmethod
     def from_dict(cls, d: dict[str, Any], source: str = "model file") -> LevelModel:
@@ -488,12 +552,15 @@ class LevelModel:
             coef = np.asarray(d["coef"], dtype=np.float64).reshape(d["shape"])
             model.resid_cov_ = np.asarray(d["resid_cov"], dtype=np.float64).reshape(13, 13)
             model.leverage_ = np.asarray(d["leverage"], dtype=np.float64).reshape(
-                N_STRATEGIES, N_ROBOT_STATES, 2)
+                N_STRATEGIES, N_ROBOT_STATES, 2
+            )
         except (KeyError, ValueError, TypeError) as exc:
             raise ModelFileError(f"{source}: corrupt level model ({exc})") from None
         if coef.shape != (_n_level_features(), len(SHARE_COLS)):
-            raise ModelFileError(f"{source}: level model has shape {coef.shape}, expected "
-                                 f"{(_n_level_features(), len(SHARE_COLS))}")
+            raise ModelFileError(
+                f"{source}: level model has shape {coef.shape}, expected "
+                f"{(_n_level_features(), len(SHARE_COLS))}"
+            )
         model.coef_ = coef
         model.r2_ = d.get("r2")
         return model

@@ -108,14 +108,14 @@ def _shown(text: str, hide_port: bool = False) -> str:
         scheme = "..."
     at = rest.rfind("@")
     userinfo = "***@" if at >= 0 else ""
-    rest = rest[at + 1:]
+    rest = rest[at + 1 :]
     m = re.match(r"(\[[0-9A-Fa-f:.]*\]|[A-Za-z0-9._\-]*)(:([0-9]*))?", rest)
     assert m is not None  # the pattern matches the empty string
     host, colon, port = m.group(1), m.group(2), m.group(3)
     shown = host
     if colon:
         shown += ":***" if hide_port or at < 0 or not port else f":{port}"
-    if rest[m.end():]:
+    if rest[m.end() :]:
         shown += "..."
     return repr(scheme + sep + userinfo + shown)
 
@@ -161,8 +161,10 @@ def parse_broker_url(
             "(%2F, %3F, %23, %40)"
         )
     if parts.path not in ("", "/"):
-        raise bad("a path after the host is not supported (the topic prefix is a separate option; a "
-                  "password with '/' must be percent-encoded as %2F)")
+        raise bad(
+            "a path after the host is not supported (the topic prefix is a separate option; a "
+            "password with '/' must be percent-encoded as %2F)"
+        )
     if parts.fragment:
         raise bad("unexpected '#...' after the host (a password with '#' must be percent-encoded as %23)")
     netloc_host = parts.netloc.rpartition("@")[2]

@@ -197,7 +197,11 @@ class MqttTransport(Transport):
             self.url = url
             if any(v is not None for v in (ca_file, cert_file, key_file, insecure, password)):
                 self.url = with_options(
-                    url, ca_file=ca_file, cert_file=cert_file, key_file=key_file, insecure=insecure,
+                    url,
+                    ca_file=ca_file,
+                    cert_file=cert_file,
+                    key_file=key_file,
+                    insecure=insecure,
                     password=password,
                 )
         else:

@@ -59,7 +59,6 @@ class QuestionEstimate:
 class EmotionRecognizer(Plugin, ABC):
     """Recognises the emotion on a face crop (see module docs)."""
 
-
     def setup(self) -> None:  # noqa: B027 - optional hook
         """Load the model (called once before the first frame)."""
 
@@ -70,7 +69,6 @@ class EmotionRecognizer(Plugin, ABC):
 
 class QuestionDetector(Plugin, ABC):
     """Tells whether an utterance is a question (see module docs)."""
-
 
     def setup(self) -> None:  # noqa: B027 - optional hook
         """Load the model."""

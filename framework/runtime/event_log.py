@@ -56,7 +56,8 @@ class EventLogWriter:
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._file: io.TextIOWrapper | None = open(  # noqa: SIM115 - closed in close()
-                self.path, "w", encoding="utf-8", newline="\n", buffering=1 << 16)
+                self.path, "w", encoding="utf-8", newline="\n", buffering=1 << 16
+            )
         except OSError as exc:
             raise HriError(f"{self.path}: cannot write the event log: {exc.strerror}") from None
         self.count = 0

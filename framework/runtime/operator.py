@@ -77,8 +77,14 @@ class OperatorVerdict:
     @classmethod
     def auto(cls, proposal: Proposal, autonomy: AutonomyLevel = "auto") -> OperatorVerdict:
         """The module's proposal stands, nobody was asked."""
-        return cls(action=proposal.chosen, proposed=proposal.chosen, verdict="auto", autonomy=autonomy,
-                   talk=proposal.talk, round=proposal.round)
+        return cls(
+            action=proposal.chosen,
+            proposed=proposal.chosen,
+            verdict="auto",
+            autonomy=autonomy,
+            talk=proposal.talk,
+            round=proposal.round,
+        )
 
     @property
     def by_operator(self) -> bool:
@@ -91,9 +97,16 @@ class OperatorVerdict:
         return self.action != self.proposed
 
     def to_event(self) -> OperatorDecision:
-        return OperatorDecision(talk=self.talk, round=self.round, proposed=self.proposed, action=self.action,
-                                verdict=self.verdict, autonomy=self.autonomy, operator=self.operator,
-                                waited_s=round(self.waited_s, 3))
+        return OperatorDecision(
+            talk=self.talk,
+            round=self.round,
+            proposed=self.proposed,
+            action=self.action,
+            verdict=self.verdict,
+            autonomy=self.autonomy,
+            operator=self.operator,
+            waited_s=round(self.waited_s, 3),
+        )
 
 
 @dataclass(frozen=True)

@@ -222,8 +222,12 @@ class _Recorder:
         self.done: asyncio.Future[float] = asyncio.get_running_loop().create_future()
 
     def feed(self, msg: Message) -> None:
-        if self.start is None or self.done.done() or msg.time < self.start \
-                or not msg.topic.startswith("perception/"):
+        if (
+            self.start is None
+            or self.done.done()
+            or msg.time < self.start
+            or not msg.topic.startswith("perception/")
+        ):
             return
         self.events.append((msg.time - self.start, msg.event))
         if isinstance(msg.event, SilenceDetected):
@@ -246,11 +250,22 @@ class _Stopped(Exception):
 class Planner:
     """Runs one talk of a script; see the module docs for the exact semantics."""
 
-    def __init__(self, script: ActivityScript, *, bus: EventBus, clock: Clock, robot: RobotBackend,
-                 decision: DecisionModule | None = None, talk: int = 0,
-                 variables: Mapping[str, Any] | None = None, reward: RewardFunction = PAPER_REWARD,
-                 person: str = "", judge: Judge | None = None, world: WorldState | None = None,
-                 operator: OperatorHooks | None = None) -> None:
+    def __init__(
+        self,
+        script: ActivityScript,
+        *,
+        bus: EventBus,
+        clock: Clock,
+        robot: RobotBackend,
+        decision: DecisionModule | None = None,
+        talk: int = 0,
+        variables: Mapping[str, Any] | None = None,
+        reward: RewardFunction = PAPER_REWARD,
+        person: str = "",
+        judge: Judge | None = None,
+        world: WorldState | None = None,
+        operator: OperatorHooks | None = None,
+    ) -> None:
         self.script = script
         self.operator = operator
         self.bus = bus
@@ -262,8 +277,13 @@ class Planner:
         self.person = person
         self.variables: dict[str, Any] = json.loads(json.dumps(script.variables, default=str))
         self.variables.update(dict(variables or {}))
-        self.episode = Episode(talk=talk, person=person, reward=reward, judge=judge,
-                               decisions_per_talk=decisions_per_talk(script, self.variables))
+        self.episode = Episode(
+            talk=talk,
+            person=person,
+            reward=reward,
+            judge=judge,
+            decisions_per_talk=decisions_per_talk(script, self.variables),
+        )
         self.rounds: list[RoundRecord] = []
         self._last_decision = ""
         self._recorder: _Recorder | None = None
@@ -291,8 +311,7 @@ class Planner:
         self._task = asyncio.current_task()
         t0 = self.clock.now()
         await self.bus.publish(ActivityStarted(name=self.script.name, file=self.script.file, talk=self.talk))
-        self._sub = self.bus.subscribe("#", name=f"planner:{self.script.name}:{self.talk}",
-                                       maxsize=100_000)
+        self._sub = self.bus.subscribe("#", name=f"planner:{self.script.name}:{self.talk}", maxsize=100_000)
         self.world.take_over()  # what was perceived before this talk, then this pump feeds it
         pump = asyncio.get_running_loop().create_task(self._pump(self._sub), name="planner-pump")
         if self.operator is not None:
@@ -328,10 +347,14 @@ class Planner:
             self.world.hand_back()
             pump.cancel()
             await asyncio.gather(pump, *self._tasks, return_exceptions=True)
-            result = TalkResult(status=status, rounds=list(self.rounds),
-                                decisions=list(self.episode.decisions),
-                                duration=self.clock.now() - t0, error=error,
-                                variables=dict(self.variables))
+            result = TalkResult(
+                status=status,
+                rounds=list(self.rounds),
+                decisions=list(self.episode.decisions),
+                duration=self.clock.now() - t0,
+                error=error,
+                variables=dict(self.variables),
+            )
             self.result = result
             if error:
                 self.bus.publish_nowait(LogMessage(level="error", message=error))
@@ -353,8 +376,11 @@ class Planner:
                 self._on_message(msg)
             except Exception as exc:  # noqa: BLE001 - the pump must survive a bad event
                 log.exception("planner failed on %s", msg.topic)
-                self.bus.publish_nowait(ErrorEvent(source="planner", message=f"{type(exc).__name__}: {exc}",
-                                                   topic_of_event=msg.topic))
+                self.bus.publish_nowait(
+                    ErrorEvent(
+                        source="planner", message=f"{type(exc).__name__}: {exc}", topic_of_event=msg.topic
+                    )
+                )
 
     def _on_message(self, msg: Message) -> None:
         ev = msg.event
@@ -389,8 +415,9 @@ class Planner:
                 if not h.when.test(_Env(self, _Scope({"event": evd}))):
                     return
             except ExpressionError as exc:
-                self.bus.publish_nowait(LogMessage(level="error", message=f"{h.loc}: handler '{h.name}' "
-                                                                          f"condition: {exc}"))
+                self.bus.publish_nowait(
+                    LogMessage(level="error", message=f"{h.loc}: handler '{h.name}' condition: {exc}")
+                )
                 return
         self._fired.add(h.name)
         self._busy.add(h.name)
@@ -419,9 +446,11 @@ class Planner:
             times.popleft()
         if len(times) <= MAX_TRIGGERS_PER_S:
             return False
-        self._failure = (f"{h.loc}: handler '{h.name}' was triggered more than {MAX_TRIGGERS_PER_S} times "
-                         "within one second of clock time: it triggers itself (its steps publish an event "
-                         "it listens to, directly or through another handler); stopped")
+        self._failure = (
+            f"{h.loc}: handler '{h.name}' was triggered more than {MAX_TRIGGERS_PER_S} times "
+            "within one second of clock time: it triggers itself (its steps publish an event "
+            "it listens to, directly or through another handler); stopped"
+        )
         if self._task is not None and not self._task.done():
             self._stopping = True
             self._task.cancel()
@@ -461,8 +490,9 @@ class Planner:
             await self._step(step, scope)
 
     async def _step(self, step: Step, scope: _Scope) -> None:
-        await self.bus.publish(StepStarted(kind=step.kind, line=step.loc.line,
-                                           detail=step.label or step.summary()))
+        await self.bus.publish(
+            StepStarted(kind=step.kind, line=step.loc.line, detail=step.label or step.summary())
+        )
         try:
             await _STEPS[type(step)](self, step, scope)
         except (ScriptRuntimeError, asyncio.CancelledError):
@@ -475,8 +505,9 @@ class Planner:
             # one line for the user; the traceback only when logging asks for it (hri -v / --debug)
             log.info("%s step at %s failed", step.kind, step.loc, exc_info=True)
             who = f"action '{step.action}' raised " if isinstance(step, DoStep) else ""
-            raise ScriptRuntimeError(f"{step.loc}: {step.kind} step failed: "
-                                     f"{who}{type(exc).__name__}: {exc}") from None
+            raise ScriptRuntimeError(
+                f"{step.loc}: {step.kind} step failed: {who}{type(exc).__name__}: {exc}"
+            ) from None
 
     def _env(self, scope: _Scope) -> _Env:
         return _Env(self, scope)
@@ -492,8 +523,9 @@ class Planner:
             return [self._value(x, scope) for x in v]
         return v
 
-    async def _action(self, name: str, params: dict[str, Any], *, check: bool = False,
-                      timeout: float | None = None) -> Any:
+    async def _action(
+        self, name: str, params: dict[str, Any], *, check: bool = False, timeout: float | None = None
+    ) -> Any:
         action = get_action(name)
         if check:
             _check_params(name, type(action).parameters, params)
@@ -505,8 +537,10 @@ class Planner:
             async with self.clock.timeout(limit):
                 return await action.execute(ctx, params)
         except TimeoutError:
-            raise ActionTimeout(f"action '{name}' did not finish within {limit:g} s of clock time "
-                                "(its timeout; a do step may set another with 'timeout:')") from None
+            raise ActionTimeout(
+                f"action '{name}' did not finish within {limit:g} s of clock time "
+                "(its timeout; a do step may set another with 'timeout:')"
+            ) from None
 
     async def _s_say(self, step: SayStep, scope: _Scope) -> None:
         await self._action("say", {"text": step.text.render(self._env(scope))})
@@ -535,8 +569,14 @@ class Planner:
             i = 0
             while step.while_.test(self._env(scope)):
                 if i >= step.max_iterations:
-                    await self.bus.publish(LogMessage(level="warning", message=(
-                        f"{step.loc}: while loop stopped after max_iterations={step.max_iterations}")))
+                    await self.bus.publish(
+                        LogMessage(
+                            level="warning",
+                            message=(
+                                f"{step.loc}: while loop stopped after max_iterations={step.max_iterations}"
+                            ),
+                        )
+                    )
                     return
                 meta = {"index": i + 1, "index0": i, "length": None, "first": i == 0, "last": False}
                 await self._steps(step.steps, _Scope({"loop": meta}, scope))
@@ -553,8 +593,9 @@ class Planner:
             if isinstance(value, dict):
                 value = list(value)
             if not isinstance(value, list):
-                raise ScriptRuntimeError(f"{step.loc}: loop needs a list, got "
-                                         f"{type(value).__name__} {value!r}")
+                raise ScriptRuntimeError(
+                    f"{step.loc}: loop needs a list, got {type(value).__name__} {value!r}"
+                )
             items = value
         n_items = len(items)
         for i, item in enumerate(items):
@@ -627,11 +668,21 @@ class Planner:
             self._recorder = None
         obs = observe_round(list(rec.events), end - start)
         heard = " ".join(ev.text for _, ev in rec.events if isinstance(ev, SpeechEnded) and ev.text)
-        self.rounds.append(RoundRecord(round=rnd, prompt=text, start=start, end=end, observation=obs,
-                                       timed_out=timed_out, answer=heard))
+        self.rounds.append(
+            RoundRecord(
+                round=rnd,
+                prompt=text,
+                start=start,
+                end=end,
+                observation=obs,
+                timed_out=timed_out,
+                answer=heard,
+            )
+        )
         scored = self.episode.observed(obs)
-        await self.bus.publish(RoundEnded(talk=self.talk, round=rnd, observation=obs.to_dict(),
-                                          timed_out=timed_out))
+        await self.bus.publish(
+            RoundEnded(talk=self.talk, round=rnd, observation=obs.to_dict(), timed_out=timed_out)
+        )
         await self._feedback(scored)
         if timed_out:
             await self._steps(step.on_timeout, scope)
@@ -641,8 +692,11 @@ class Planner:
         for rec in scored:
             fb = rec.feedback
             assert fb is not None
-            await self.bus.publish(FeedbackScored(talk=self.talk, round=rec.round, action=fb.action,
-                                                  reward=fb.reward, label=fb.label))
+            await self.bus.publish(
+                FeedbackScored(
+                    talk=self.talk, round=rec.round, action=fb.action, reward=fb.reward, label=fb.label
+                )
+            )
             try:
                 await self.decision.feedback(fb)
             except Exception as exc:  # noqa: BLE001 - learning must not stop the interaction
@@ -668,11 +722,20 @@ class Planner:
         elapsed_ms = (self.clock.now() - t) * 1000.0
         compute_ms = (time.perf_counter() - wall) * 1000.0
         module = getattr(self.decision, "name", "") or type(self.decision).__name__
-        await self.bus.publish(DecisionMade(talk=self.talk, round=ctx.round, module=module,
-                                            action=decision.action, scores=dict(decision.scores),
-                                            predicted=dict(decision.predicted), reason=decision.reason,
-                                            elapsed_ms=elapsed_ms, candidates=list(ctx.candidates),
-                                            compute_ms=round(compute_ms, 3)))
+        await self.bus.publish(
+            DecisionMade(
+                talk=self.talk,
+                round=ctx.round,
+                module=module,
+                action=decision.action,
+                scores=dict(decision.scores),
+                predicted=dict(decision.predicted),
+                reason=decision.reason,
+                elapsed_ms=elapsed_ms,
+                candidates=list(ctx.candidates),
+                compute_ms=round(compute_ms, 3),
+            )
+        )
         if self.operator is not None:
             decision = await self._review(ctx.round, tuple(ctx.candidates), decision, module)
         await self._action(decision.action, {})
@@ -682,13 +745,21 @@ class Planner:
             self.variables[step.store] = decision.action
 
     # ------------------------------------------------------------------ the operator
-    async def _review(self, rnd: int, candidates: tuple[str, ...], decision: Decision,
-                      module: str) -> Decision:
+    async def _review(
+        self, rnd: int, candidates: tuple[str, ...], decision: Decision, module: str
+    ) -> Decision:
         """The operator settles the module's proposal (published as ``OperatorDecision``)."""
         assert self.operator is not None
-        proposal = Proposal(talk=self.talk, round=rnd, candidates=candidates, chosen=decision.action,
-                            scores=dict(decision.scores), predicted=dict(decision.predicted), module=module,
-                            reason=decision.reason)
+        proposal = Proposal(
+            talk=self.talk,
+            round=rnd,
+            candidates=candidates,
+            chosen=decision.action,
+            scores=dict(decision.scores),
+            predicted=dict(decision.predicted),
+            module=module,
+            reason=decision.reason,
+        )
         verdict = await self.operator.review(proposal)
         if verdict.action not in candidates:  # not a choice the operator had: the proposal stands
             log.warning("operator chose %r, which is not a candidate", verdict.action)
@@ -697,8 +768,12 @@ class Planner:
         if not verdict.overridden:
             return decision
         who = verdict.operator or "the operator"
-        return Decision(action=verdict.action, scores=decision.scores, predicted=decision.predicted,
-                        reason=f"{verdict.verdict} by {who} (module: {decision.action})")
+        return Decision(
+            action=verdict.action,
+            scores=decision.scores,
+            predicted=decision.predicted,
+            reason=f"{verdict.verdict} by {who} (module: {decision.action})",
+        )
 
     async def _interventions(self) -> None:
         """Carry out the operator's interventions while the talk runs."""
@@ -718,8 +793,11 @@ class Planner:
             raise
         except Exception as exc:  # noqa: BLE001 - an operator's action must not stop the talk
             log.warning("operator action %s failed: %s", name, exc)
-            await self.bus.publish(LogMessage(level="error", message=f"operator {iv.command} '{name}' "
-                                                                     f"({iv.operator}) failed: {exc}"))
+            await self.bus.publish(
+                LogMessage(
+                    level="error", message=f"operator {iv.command} '{name}' ({iv.operator}) failed: {exc}"
+                )
+            )
 
     # ------------------------------------------------------------------ built-in variables
     def _builtin(self, name: str) -> Any:
@@ -737,11 +815,23 @@ class Planner:
             return self._perception()
         if name == "last_round":
             if not self.rounds:
-                return {"round": -1, "prompt": "", "answer": "", "timed_out": False, "duration": 0.0,
-                        "observation": RoundObservation().to_dict()}
+                return {
+                    "round": -1,
+                    "prompt": "",
+                    "answer": "",
+                    "timed_out": False,
+                    "duration": 0.0,
+                    "observation": RoundObservation().to_dict(),
+                }
             r = self.rounds[-1]
-            return {"round": r.round, "prompt": r.prompt, "answer": r.answer, "timed_out": r.timed_out,
-                    "duration": r.end - r.start, "observation": r.observation.to_dict()}
+            return {
+                "round": r.round,
+                "prompt": r.prompt,
+                "answer": r.answer,
+                "timed_out": r.timed_out,
+                "duration": r.end - r.start,
+                "observation": r.observation.to_dict(),
+            }
         raise KeyError(name)  # pragma: no cover - BUILTIN_VARIABLES and this list agree
 
     def _perception(self) -> dict[str, Any]:
@@ -751,10 +841,17 @@ class Planner:
         else:
             obs = self.episode.observation or RoundObservation()
         d = obs.to_dict()
-        return {"emotion": d["emotions"], "gaze": d["gaze"], "questions": obs.number_of_question_asked,
-                "user_speech_time": obs.user_speech_time, "silence_detected": obs.silence_detected,
-                "face_lost": d["triggered"]["face_lost"], "time_from_last_event": obs.time_from_last_event,
-                "time_from_last_question": obs.time_from_last_question, **self.world.as_variables()}
+        return {
+            "emotion": d["emotions"],
+            "gaze": d["gaze"],
+            "questions": obs.number_of_question_asked,
+            "user_speech_time": obs.user_speech_time,
+            "silence_detected": obs.silence_detected,
+            "face_lost": d["triggered"]["face_lost"],
+            "time_from_last_event": obs.time_from_last_event,
+            "time_from_last_question": obs.time_from_last_question,
+            **self.world.as_variables(),
+        }
 
 
 def _event_dict(name: str, msg: Message) -> dict[str, Any]:
@@ -773,13 +870,22 @@ def _check_params(name: str, schema: dict[str, Any], params: dict[str, Any]) -> 
     err = jsonschema.exceptions.best_match(v.iter_errors(params))
     if err is not None:
         where = ".".join(str(x) for x in err.absolute_path)
-        raise _StepError(f"action '{name}': {'parameter ' + repr(where) + ': ' if where else ''}"
-                                 f"{err.message}")
+        raise _StepError(
+            f"action '{name}': {'parameter ' + repr(where) + ': ' if where else ''}{err.message}"
+        )
 
 
 _STEPS: dict[type[Step], Any] = {
-    SayStep: Planner._s_say, AskStep: Planner._s_ask, WaitStep: Planner._s_wait,
-    WaitForStep: Planner._s_wait_for, DecideStep: Planner._s_decide, DoStep: Planner._s_do,
-    SetStep: Planner._s_set, IfStep: Planner._s_if, LoopStep: Planner._s_loop, RunStep: Planner._s_run,
-    IncludeStep: Planner._s_include, LogStep: Planner._s_log,
+    SayStep: Planner._s_say,
+    AskStep: Planner._s_ask,
+    WaitStep: Planner._s_wait,
+    WaitForStep: Planner._s_wait_for,
+    DecideStep: Planner._s_decide,
+    DoStep: Planner._s_do,
+    SetStep: Planner._s_set,
+    IfStep: Planner._s_if,
+    LoopStep: Planner._s_loop,
+    RunStep: Planner._s_run,
+    IncludeStep: Planner._s_include,
+    LogStep: Planner._s_log,
 }

@@ -38,10 +38,23 @@ from framework.core.events import (
 from framework.interaction.expressive_state import GESTURE_STYLES, LEVELS
 from framework.interaction.observation import RoundObservation
 
-_EMOTION_COLORS = {"angry": "#d62728", "disgust": "#8c564b", "fear": "#9467bd", "happy": "#2ca02c",
-                   "sad": "#1f77b4", "surprise": "#ff7f0e", "neutral": "#bbbbbb"}
-_GAZE_COLORS = {"contact": "#2ca02c", "down": "#8c564b", "up": "#17becf", "left": "#1f77b4",
-                "right": "#d62728", "diagonal": "#ff7f0e"}
+_EMOTION_COLORS = {
+    "angry": "#d62728",
+    "disgust": "#8c564b",
+    "fear": "#9467bd",
+    "happy": "#2ca02c",
+    "sad": "#1f77b4",
+    "surprise": "#ff7f0e",
+    "neutral": "#bbbbbb",
+}
+_GAZE_COLORS = {
+    "contact": "#2ca02c",
+    "down": "#8c564b",
+    "up": "#17becf",
+    "left": "#1f77b4",
+    "right": "#d62728",
+    "diagonal": "#ff7f0e",
+}
 _LABEL_COLORS = {"good": "#2ca02c", "neutral": "#7f7f7f", "bad": "#d62728", None: "#1f77b4"}
 #: (state key, lane label, value -> position in 0..1)
 _STATE_LANES: tuple[tuple[str, str, dict[Any, float]], ...] = (
@@ -107,8 +120,15 @@ def _collect(messages: Sequence[Message], talk: int | None) -> _Timeline:
         elif isinstance(ev, RoundStarted):
             round_start[ev.round] = t
         elif isinstance(ev, RoundEnded):
-            tl.rounds.append((round_start.pop(ev.round, t), t, ev.round,
-                              RoundObservation.from_dict(ev.observation), ev.timed_out))
+            tl.rounds.append(
+                (
+                    round_start.pop(ev.round, t),
+                    t,
+                    ev.round,
+                    RoundObservation.from_dict(ev.observation),
+                    ev.timed_out,
+                )
+            )
         elif isinstance(ev, FeedbackScored):
             tl.rewards.append((t, ev.reward, ev.label))
     return tl
@@ -131,8 +151,9 @@ def image_format(out: Path | str) -> str:
     return fmt
 
 
-def draw_timeline(messages: Sequence[Message], out: Path | str, *, title: str | None = None,
-                  talk: int | None = None) -> Path:
+def draw_timeline(
+    messages: Sequence[Message], out: Path | str, *, title: str | None = None, talk: int | None = None
+) -> Path:
     """Draw ``messages`` (a session's log) into the image ``out``, in the format its suffix
     names (``.png``, ``.jpg``, ``.svg``, ``.pdf``, ...); returns its path.
 
@@ -165,8 +186,9 @@ def timeline_figure(messages: Sequence[Message], *, title: str | None = None, ta
         raise HriError(f"the log has no talk {talk + 1}")
     if tl.end <= 0 and not tl.states:
         raise HriError("the log has no timed events to draw")
-    fig, axes = plt.subplots(5, 1, figsize=(14, 11), sharex=True,
-                             gridspec_kw={"height_ratios": [1.4, 1.8, 1.1, 1.1, 0.8]})
+    fig, axes = plt.subplots(
+        5, 1, figsize=(14, 11), sharex=True, gridspec_kw={"height_ratios": [1.4, 1.8, 1.1, 1.1, 0.8]}
+    )
     ax_act, ax_state, ax_emo, ax_gaze, ax_rew = axes
     end = max(tl.end, 1e-6)
 
@@ -177,14 +199,16 @@ def timeline_figure(messages: Sequence[Message], *, title: str | None = None, ta
     ax_act.broken_barh(robot_q, (2.6, 0.8), facecolors="#3182bd", label="robot asks")
     ax_act.broken_barh(tl.user_speech, (1.6, 0.8), facecolors="#74c476", label="user speaks")
     if tl.user_questions:
-        ax_act.plot(tl.user_questions, [2.0] * len(tl.user_questions), "v", color="#006d2c",
-                    label="user question")
+        ax_act.plot(
+            tl.user_questions, [2.0] * len(tl.user_questions), "v", color="#006d2c", label="user question"
+        )
     for t, name in tl.adaptive:
         ax_act.axvline(t, color="#756bb1", alpha=0.35, lw=1)
         ax_act.text(t, 0.55, name, rotation=90, fontsize=7, va="bottom", ha="right", color="#54278f")
     if tl.gestures:
-        ax_act.plot([t for t, _ in tl.gestures], [1.0] * len(tl.gestures), "*", color="#e6550d",
-                    label="gesture")
+        ax_act.plot(
+            [t for t, _ in tl.gestures], [1.0] * len(tl.gestures), "*", color="#e6550d", label="gesture"
+        )
     ax_act.set_yticks([3.0, 2.0, 1.0])
     ax_act.set_yticklabels(["robot", "user", "actions"])
     ax_act.set_ylim(0.4, 3.6)
@@ -213,22 +237,42 @@ def timeline_figure(messages: Sequence[Message], *, title: str | None = None, ta
     ax_state.set_ylabel("expressive state\n(low/normal/high)", fontsize=8)
 
     # 3./4. shares per round
-    for ax, key, names, colors, ylabel in ((ax_emo, "emotions", EMOTIONS, _EMOTION_COLORS, "emotion share"),
-                                           (ax_gaze, "gaze", GAZE_DIRECTIONS, _GAZE_COLORS, "gaze share")):
+    for ax, key, names, colors, ylabel in (
+        (ax_emo, "emotions", EMOTIONS, _EMOTION_COLORS, "emotion share"),
+        (ax_gaze, "gaze", GAZE_DIRECTIONS, _GAZE_COLORS, "gaze share"),
+    ):
         lefts = [s for s, _, _, _, _ in tl.rounds]
         widths = [max(e - s, end * 0.002) for s, e, _, _, _ in tl.rounds]
         bottom = [0.0] * len(tl.rounds)
         for name in names:
-            vals = [float((obs.emotions if key == "emotions" else obs.gaze).get(name, 0.0))
-                    for _, _, _, obs, _ in tl.rounds]
+            vals = [
+                float((obs.emotions if key == "emotions" else obs.gaze).get(name, 0.0))
+                for _, _, _, obs, _ in tl.rounds
+            ]
             if any(vals):
-                ax.bar(lefts, vals, width=widths, bottom=bottom, align="edge", color=colors[name],
-                       label=name, edgecolor="white", linewidth=0.4)
+                ax.bar(
+                    lefts,
+                    vals,
+                    width=widths,
+                    bottom=bottom,
+                    align="edge",
+                    color=colors[name],
+                    label=name,
+                    edgecolor="white",
+                    linewidth=0.4,
+                )
                 bottom = [b + v for b, v in zip(bottom, vals, strict=True)]
         for s, e, r, _, timed_out in tl.rounds:
-            ax.text((s + e) / 2, 1.02, f"{r} timed out" if timed_out else str(r), fontsize=6, ha="center",
-                    va="bottom", color="#cb181d" if timed_out else "#555555",
-                    fontweight="bold" if timed_out else "normal")
+            ax.text(
+                (s + e) / 2,
+                1.02,
+                f"{r} timed out" if timed_out else str(r),
+                fontsize=6,
+                ha="center",
+                va="bottom",
+                color="#cb181d" if timed_out else "#555555",
+                fontweight="bold" if timed_out else "normal",
+            )
             if timed_out:
                 ax.axvspan(s, e, facecolor="none", edgecolor="#cb181d", hatch="//", lw=0.8, alpha=0.6)
         ax.set_ylim(0, 1.12)
@@ -240,8 +284,13 @@ def timeline_figure(messages: Sequence[Message], *, title: str | None = None, ta
     if tl.rewards:
         ax_rew.axhline(0, color="#999999", lw=0.8)
         ax_rew.vlines([t for t, _, _ in tl.rewards], 0, [r for _, r, _ in tl.rewards], color="#bbbbbb")
-        ax_rew.scatter([t for t, _, _ in tl.rewards], [r for _, r, _ in tl.rewards],
-                       c=[_LABEL_COLORS.get(lab, "#1f77b4") for _, _, lab in tl.rewards], s=18, zorder=3)
+        ax_rew.scatter(
+            [t for t, _, _ in tl.rewards],
+            [r for _, r, _ in tl.rewards],
+            c=[_LABEL_COLORS.get(lab, "#1f77b4") for _, _, lab in tl.rewards],
+            s=18,
+            zorder=3,
+        )
     ax_rew.set_ylabel("reward (Eq. 1)", fontsize=8)
     ax_rew.set_xlabel("time (s)")
 

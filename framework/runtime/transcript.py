@@ -61,12 +61,28 @@ from framework.interaction.observation import RoundObservation
 if TYPE_CHECKING:
     from framework.core.bus import EventBus, Subscription
 
-_STATE_LABELS = {"volume": "volume", "speech_rate": "rate", "pitch": "pitch",
-                 "gesture_style": "gestures", "movements": "movements", "gaze": "gaze",
-                 "gaze_strategy": "gaze strategy"}
-_ACTOR_STYLE = {"robot": "bold cyan", "user": "bold green", "decide": "bold magenta", "learn": "bold blue",
-                "round": "bold blue", "system": "bold red", "info": "dim", "operator": "bold yellow",
-                "debug": "dim", "warning": "bold yellow", "error": "bold red"}  # log lines: their level
+_STATE_LABELS = {
+    "volume": "volume",
+    "speech_rate": "rate",
+    "pitch": "pitch",
+    "gesture_style": "gestures",
+    "movements": "movements",
+    "gaze": "gaze",
+    "gaze_strategy": "gaze strategy",
+}
+_ACTOR_STYLE = {
+    "robot": "bold cyan",
+    "user": "bold green",
+    "decide": "bold magenta",
+    "learn": "bold blue",
+    "round": "bold blue",
+    "system": "bold red",
+    "info": "dim",
+    "operator": "bold yellow",
+    "debug": "dim",
+    "warning": "bold yellow",
+    "error": "bold red",
+}  # log lines: their level
 
 
 def _fmt_state_value(v: Any) -> str:
@@ -105,8 +121,14 @@ LineSink = Callable[[float, str, Text], None]
 class Transcript:
     """Renders bus messages as transcript lines on a rich :class:`Console` (or a ``sink``)."""
 
-    def __init__(self, console: Console | None = None, *, top: int = 3, show_steps: bool = False,
-                 sink: LineSink | None = None) -> None:
+    def __init__(
+        self,
+        console: Console | None = None,
+        *,
+        top: int = 3,
+        show_steps: bool = False,
+        sink: LineSink | None = None,
+    ) -> None:
         self.console = console or Console(highlight=False)
         self.sink = sink
         self.top = top
@@ -210,9 +232,16 @@ class Transcript:
         ev: ModelAdapted = m.event  # type: ignore[assignment]
         took = f" in {ev.compute_s:.1f} s" if ev.compute_s > 0 else ""
         base = f" + {ev.base_samples} base samples" if ev.base_samples else ""
-        self._line(m.time, "learn", Text(f"{ev.module} adapted the user model after talk {ev.talk + 1} "
-                                         f"({ev.strategy}): {ev.samples} samples of this person "
-                                         f"({ev.added} new){base}{took}", style="blue"))
+        self._line(
+            m.time,
+            "learn",
+            Text(
+                f"{ev.module} adapted the user model after talk {ev.talk + 1} "
+                f"({ev.strategy}): {ev.samples} samples of this person "
+                f"({ev.added} new){base}{took}",
+                style="blue",
+            ),
+        )
 
     def _decision(self, m: Message) -> None:
         ev: DecisionMade = m.event  # type: ignore[assignment]
@@ -266,10 +295,12 @@ class Transcript:
             deadline = f" (deadline {p['deadline_s']:g} s)" if p.get("deadline_s") else ""
             text = f"{who}: autonomy {p.get('level', '?')}{deadline}"
         else:
-            text = {"stop": f"{who}: stop the talk", "take_control": f"{who} took control",
-                    "release_control": f"{who} released control"
-                                       + (f" ({p['reason']})" if p.get("reason") else "")
-                    }.get(ev.command, f"{who}: {ev.command}")
+            text = {
+                "stop": f"{who}: stop the talk",
+                "take_control": f"{who} took control",
+                "release_control": f"{who} released control"
+                + (f" ({p['reason']})" if p.get("reason") else ""),
+            }.get(ev.command, f"{who}: {ev.command}")
         self._line(m.time, "operator", Text(text, style="yellow"))
 
     def _operator_decision(self, m: Message) -> None:
@@ -278,11 +309,12 @@ class Transcript:
             return  # the module decided: the decision line says it all
         who = ev.operator or "the operator"
         waited = f" after {ev.waited_s:.1f} s" if ev.waited_s else ""
-        text = {"approved": f"{who} approved {ev.action}{waited}",
-                "replaced": f"{who} replaced {ev.proposed} with {ev.action}{waited}",
-                "chosen": f"{who} chose {ev.action} (the module proposed {ev.proposed}){waited}",
-                "timeout": f"no answer in time: {ev.proposed} stands{waited}",
-                }.get(ev.verdict, f"{ev.verdict}: {ev.action}")
+        text = {
+            "approved": f"{who} approved {ev.action}{waited}",
+            "replaced": f"{who} replaced {ev.proposed} with {ev.action}{waited}",
+            "chosen": f"{who} chose {ev.action} (the module proposed {ev.proposed}){waited}",
+            "timeout": f"no answer in time: {ev.proposed} stands{waited}",
+        }.get(ev.verdict, f"{ev.verdict}: {ev.action}")
         self._line(m.time, "operator", Text(text, style="bold yellow"))
 
     # ------------------------------------------------------------------ robot
@@ -299,8 +331,9 @@ class Transcript:
             return  # shown with the state change it causes
         if ev.name == "gesture":
             style = ev.params.get("style")
-            self._line(m.time, "robot", f"gesture {ev.params.get('name', '?')}"
-                                        + (f" ({style})" if style else ""))
+            self._line(
+                m.time, "robot", f"gesture {ev.params.get('name', '?')}" + (f" ({style})" if style else "")
+            )
         else:
             params = ", ".join(f"{k}={v}" for k, v in ev.params.items())
             self._line(m.time, "robot", f"{ev.name}({params})")
@@ -318,8 +351,11 @@ class Transcript:
             summary = ", ".join(f"{_STATE_LABELS.get(k, k)} {_fmt_state_value(v)}" for k, v in new.items())
             self._line(m.time, "robot", Text(f"state: {summary}", style="dim"))
             return
-        diff = [f"{_STATE_LABELS.get(k, k)} {_fmt_state_value(old.get(k))} -> {_fmt_state_value(v)}"
-                for k, v in new.items() if old.get(k) != v]
+        diff = [
+            f"{_STATE_LABELS.get(k, k)} {_fmt_state_value(old.get(k))} -> {_fmt_state_value(v)}"
+            for k, v in new.items()
+            if old.get(k) != v
+        ]
         what = ", ".join(diff) if diff else "no change"
         if cause in ADAPTIVE_ACTIONS:
             body = Text("adapts ", style="cyan")
@@ -331,8 +367,14 @@ class Transcript:
 
     def _head(self, m: Message) -> None:
         ev: HeadMoved = m.event  # type: ignore[assignment]
-        self._line(m.time, "robot", Text(f"looks at yaw {format_number(ev.yaw, '+.2f')}, "
-                                                f"pitch {format_number(ev.pitch, '+.2f')}", style="dim"))
+        self._line(
+            m.time,
+            "robot",
+            Text(
+                f"looks at yaw {format_number(ev.yaw, '+.2f')}, pitch {format_number(ev.pitch, '+.2f')}",
+                style="dim",
+            ),
+        )
 
     # ------------------------------------------------------------------ user
     def _user_speech(self, m: Message) -> None:
@@ -357,8 +399,9 @@ class Transcript:
 
     def _face(self, m: Message) -> None:
         found = isinstance(m.event, FaceFound)
-        self._line(m.time, "user", Text("face found" if found else "face lost",
-                                        style="dim" if found else "yellow"))
+        self._line(
+            m.time, "user", Text("face found" if found else "face lost", style="dim" if found else "yellow")
+        )
 
     # ------------------------------------------------------------------ system
     def _error(self, m: Message) -> None:
@@ -368,8 +411,11 @@ class Transcript:
 
     def _overflow(self, m: Message) -> None:
         ev: OverflowEvent = m.event  # type: ignore[assignment]
-        self._line(m.time, "system", Text(f"subscriber {ev.subscriber} dropped {ev.dropped} "
-                                          f"message(s) ({ev.policy})", style="yellow"))
+        self._line(
+            m.time,
+            "system",
+            Text(f"subscriber {ev.subscriber} dropped {ev.dropped} message(s) ({ev.policy})", style="yellow"),
+        )
 
     def _log(self, m: Message) -> None:
         ev: LogMessage = m.event  # type: ignore[assignment]
@@ -391,6 +437,13 @@ class Transcript:
             total = sum(s.rewards)
             mean = total / len(s.rewards) if s.rewards else 0.0
             labels = " ".join(f"{k}:{v}" for k, v in sorted(s.labels.items())) or "-"
-            table.add_row(str(s.talk + 1), s.status, str(s.rounds), str(s.decisions),
-                          format_number(total, "+.2f"), format_number(mean, "+.3f"), labels)
+            table.add_row(
+                str(s.talk + 1),
+                s.status,
+                str(s.rounds),
+                str(s.decisions),
+                format_number(total, "+.2f"),
+                format_number(mean, "+.3f"),
+                labels,
+            )
         self.console.print(table)

@@ -107,5 +107,9 @@ class WorldState:
 
     def as_variables(self) -> dict[str, object]:
         """The live part of the script's ``perception`` variable."""
-        return {"face_present": self.face_present, "user_speaking": self.user_speaking,
-                "last_emotion": self.last_emotion, "last_gaze": self.last_gaze}
+        return {
+            "face_present": self.face_present,
+            "user_speaking": self.user_speaking,
+            "last_emotion": self.last_emotion,
+            "last_gaze": self.last_gaze,
+        }

@@ -76,8 +76,9 @@ class ModulePolicyFactory:
     provided: dict[str, Any] = field(default_factory=dict, repr=False)
 
     def __call__(self, seed: int) -> Policy:
-        module: DecisionModule = DECISION_MODULES.build(self.name, self.options,
-                                                        provided={**self.provided, "seed": seed})
+        module: DecisionModule = DECISION_MODULES.build(
+            self.name, self.options, provided={**self.provided, "seed": seed}
+        )
         decide_now_setup(module)
         return lambda ctx: decide_now(module, ctx)
 
@@ -185,16 +186,32 @@ def _digest(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
 
 
-def _manifest(n_sims: int, persona: str, seed: int, individual: int | None, policy: object,
-              rules: str | None, persona_file: str) -> dict[str, Any]:
+def _manifest(
+    n_sims: int,
+    persona: str,
+    seed: int,
+    individual: int | None,
+    policy: object,
+    rules: str | None,
+    persona_file: str,
+) -> dict[str, Any]:
     """The arguments of a run, and digests of the persona and rule files it uses."""
     from simulator.expert_system.engine import persona_rules
 
     rules_file = Path(rules) if rules is not None else persona_rules(load_persona(persona))
-    return {"version": MANIFEST_VERSION, "n_sims": n_sims, "persona": persona, "seed": seed,
-            "individual": individual, "policy": _policy_key(policy), "rules": rules,
-            "chunk_sims": CHUNK_SIMS, "rounds": ROUNDS,
-            "persona_sha": _digest(Path(persona_file)), "rules_sha": _digest(rules_file)}
+    return {
+        "version": MANIFEST_VERSION,
+        "n_sims": n_sims,
+        "persona": persona,
+        "seed": seed,
+        "individual": individual,
+        "policy": _policy_key(policy),
+        "rules": rules,
+        "chunk_sims": CHUNK_SIMS,
+        "rounds": ROUNDS,
+        "persona_sha": _digest(Path(persona_file)),
+        "rules_sha": _digest(rules_file),
+    }
 
 
 @contextlib.contextmanager
@@ -220,12 +237,21 @@ class UnfinishedRunError(ConfigError):
     """The output's ``.parts`` folder holds an unfinished run with other arguments."""
 
 
-def generate_dataset(n_sims: int, *, persona: str = "talkative", seed: int = 0,
-                     policy_factory: PolicyFactory | str | None = None, workers: int | None = None,
-                     out: Path | str | None = None, reporter: Reporter = SILENT,
-                     individual: int | None = None,
-                     rules: str | Path | None = None, fresh: bool = False,
-                     max_chunks: int | None = None, stats: dict[str, Any] | None = None) -> Dataset:
+def generate_dataset(
+    n_sims: int,
+    *,
+    persona: str = "talkative",
+    seed: int = 0,
+    policy_factory: PolicyFactory | str | None = None,
+    workers: int | None = None,
+    out: Path | str | None = None,
+    reporter: Reporter = SILENT,
+    individual: int | None = None,
+    rules: str | Path | None = None,
+    fresh: bool = False,
+    max_chunks: int | None = None,
+    stats: dict[str, Any] | None = None,
+) -> Dataset:
     """Run ``n_sims`` simulated talks of 12 rounds and return (and optionally write) the dataset.
 
     ``policy_factory(sim_seed) -> policy`` builds the action policy of one simulation (default:
@@ -243,10 +269,12 @@ def generate_dataset(n_sims: int, *, persona: str = "talkative", seed: int = 0,
     persona_obj = load_persona(persona)  # validates the persona early (ConfigError / ValidationError)
     if rules is None:
         from simulator.expert_system.engine import engine_for, persona_rules
+
         engine_for(persona_rules(persona_obj))  # validates the rule file early
         rules_s = None
     else:
         from simulator.expert_system.engine import engine_for
+
         engine_for(rules)
         rules_s = str(Path(rules).resolve())
     workers = max(1, int(workers if workers is not None else (os.cpu_count() or 1)))
@@ -266,9 +294,11 @@ def generate_dataset(n_sims: int, *, persona: str = "talkative", seed: int = 0,
                 except (OSError, ValueError):
                     old = None
                 if old != manifest:
-                    raise UnfinishedRunError(f"{pdir} holds an unfinished run with other arguments ({old}); "
-                                             "re-run "
-                                      "with the same arguments to resume it, or start afresh to discard it")
+                    raise UnfinishedRunError(
+                        f"{pdir} holds an unfinished run with other arguments ({old}); "
+                        "re-run "
+                        "with the same arguments to resume it, or start afresh to discard it"
+                    )
                 for i, (first, _) in enumerate(chunks):
                     cp = pdir / f"chunk_{first:07d}.csv"
                     if cp.exists():
@@ -281,8 +311,10 @@ def generate_dataset(n_sims: int, *, persona: str = "talkative", seed: int = 0,
             stats["resumed_sims"] = sum(chunks[i][1] for i in done)
         if max_chunks is not None:
             todo = todo[:max_chunks]
-        jobs = {i: _Job(persona, individual, seed, chunks[i][0], chunks[i][1], policy_factory, rules_s)
-                for i in todo}
+        jobs = {
+            i: _Job(persona, individual, seed, chunks[i][0], chunks[i][1], policy_factory, rules_s)
+            for i in todo
+        }
 
         def finished(i: int, ds: Dataset) -> None:
             done[i] = ds
@@ -292,8 +324,9 @@ def generate_dataset(n_sims: int, *, persona: str = "talkative", seed: int = 0,
         rss: dict[int, list[int]] = {}
         if stats is not None:
             stats["worker_rss_kb"] = rss
-        with reporter.task("simulations", total=n_sims,
-                           completed=sum(chunks[i][1] for i in done)) as progress:
+        with reporter.task(
+            "simulations", total=n_sims, completed=sum(chunks[i][1] for i in done)
+        ) as progress:
             advance = progress.advance
             if workers == 1 or len(todo) <= 1:
                 for i in todo:
@@ -334,9 +367,15 @@ class SimulationTrace:
     truths: list[Any]
 
 
-def replay_simulation(sim: int, *, persona: str = "talkative", seed: int = 0, individual: int | None = None,
-                      policy_factory: PolicyFactory | str | None = None,
-                      rules: str | Path | None = None) -> SimulationTrace:
+def replay_simulation(
+    sim: int,
+    *,
+    persona: str = "talkative",
+    seed: int = 0,
+    individual: int | None = None,
+    policy_factory: PolicyFactory | str | None = None,
+    rules: str | Path | None = None,
+) -> SimulationTrace:
     """Re-run simulation ``sim`` of ``generate_dataset(..., seed=seed)`` exactly (for explanations)."""
     from simulator.user.simulated_user import SimulatedUser
 

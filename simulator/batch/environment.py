@@ -126,8 +126,13 @@ class HriInterviewEnv(gym.Env[np.ndarray, np.int64]):
         individual = opts.get("individual", self.individual)
         factory = self._factory or _default_factory()
         user = factory(self.persona, individual, user_seed)
-        self._talk = SimulatedTalk(user, gaze_strategy=str(strategy), talk=int(opts.get("talk", 0)),
-                                   reward=self.reward_function, rounds=self.rounds)
+        self._talk = SimulatedTalk(
+            user,
+            gaze_strategy=str(strategy),
+            talk=int(opts.get("talk", 0)),
+            reward=self.reward_function,
+            rounds=self.rounds,
+        )
         self._round = 0
         info = {
             "user_seed": user_seed,

@@ -47,8 +47,16 @@ class Sample:
         fb = record.feedback
         assert fb is not None and fb.label is not None, "a simulated decision is scored and labelled"
         ctx = fb.context
-        return cls(round=record.round, before=ctx.observation, robot_before=ctx.robot_state,
-                   action=fb.action, after=fb.after, label=fb.label, reward=fb.reward, features=fb.sample)
+        return cls(
+            round=record.round,
+            before=ctx.observation,
+            robot_before=ctx.robot_state,
+            action=fb.action,
+            after=fb.after,
+            label=fb.label,
+            reward=fb.reward,
+            features=fb.sample,
+        )
 
 
 def observe_answer(events: Sequence[TimedEvent]) -> RoundObservation:
@@ -60,14 +68,27 @@ def observe_answer(events: Sequence[TimedEvent]) -> RoundObservation:
 class SimulatedTalk:
     """A talk with a simulated user, one decision at a time (see the module docs)."""
 
-    def __init__(self, user: SimulatedUser, *, gaze_strategy: str = "human", talk: int = 0,
-                 prompts: Sequence[str] | None = None, reward: RewardFunction = PAPER_REWARD,
-                 robot: ExpressiveState | None = None, rounds: int | None = None) -> None:
+    def __init__(
+        self,
+        user: SimulatedUser,
+        *,
+        gaze_strategy: str = "human",
+        talk: int = 0,
+        prompts: Sequence[str] | None = None,
+        reward: RewardFunction = PAPER_REWARD,
+        robot: ExpressiveState | None = None,
+        rounds: int | None = None,
+    ) -> None:
         self.user = user
         self.prompts = list(prompts or ())
         self.robot = (robot or ExpressiveState()).with_gaze_strategy(gaze_strategy)
-        self.episode = Episode(talk=talk, person=user.person_id, reward=reward, judge=user.judge_feedback,
-                               decisions_per_talk=rounds)
+        self.episode = Episode(
+            talk=talk,
+            person=user.person_id,
+            reward=reward,
+            judge=user.judge_feedback,
+            decisions_per_talk=rounds,
+        )
         user.start_talk(talk, gaze_strategy)
         self._answer(None)  # round 0: the opening answer
 
@@ -99,15 +120,29 @@ class SimulatedTalk:
         self.episode.observed(observe_answer(events))
 
 
-def simulate_talk(user: SimulatedUser, policy: Policy, *, rounds: int = 12, gaze_strategy: str = "human",
-                  talk: int = 0, prompts: Sequence[str] | None = None,
-                  reward: RewardFunction = PAPER_REWARD,
-                  robot: ExpressiveState | None = None) -> list[Sample]:
+def simulate_talk(
+    user: SimulatedUser,
+    policy: Policy,
+    *,
+    rounds: int = 12,
+    gaze_strategy: str = "human",
+    talk: int = 0,
+    prompts: Sequence[str] | None = None,
+    reward: RewardFunction = PAPER_REWARD,
+    robot: ExpressiveState | None = None,
+) -> list[Sample]:
     """Run one talk of ``rounds`` decisions with ``user``; returns ``rounds`` samples.
 
     ``policy`` maps a :class:`DecisionContext` to a :class:`Decision` (e.g. ``lambda ctx:
     decide_now(module, ctx)``). ``prompts`` are the questions' texts (the user ignores them).
     """
-    sim = SimulatedTalk(user, gaze_strategy=gaze_strategy, talk=talk, prompts=prompts, reward=reward,
-                        robot=robot, rounds=rounds)
+    sim = SimulatedTalk(
+        user,
+        gaze_strategy=gaze_strategy,
+        talk=talk,
+        prompts=prompts,
+        reward=reward,
+        robot=robot,
+        rounds=rounds,
+    )
     return [Sample.of(sim.step(policy(sim.context()))) for _ in range(rounds)]

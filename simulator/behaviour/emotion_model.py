@@ -26,8 +26,15 @@ from typing import Any
 from framework.core.events import EMOTIONS
 
 #: How each emotion moves with the user's mood (positive = more likely when pleased).
-VALENCE_WEIGHTS: dict[str, float] = {"angry": -1.0, "disgust": -0.8, "fear": -0.9, "happy": 1.0,
-                                     "sad": -1.0, "surprise": 0.3, "neutral": 0.0}
+VALENCE_WEIGHTS: dict[str, float] = {
+    "angry": -1.0,
+    "disgust": -0.8,
+    "fear": -0.9,
+    "happy": 1.0,
+    "sad": -1.0,
+    "surprise": 0.3,
+    "neutral": 0.0,
+}
 POSITIVE: tuple[str, ...] = ("happy", "surprise")
 NEGATIVE: tuple[str, ...] = ("angry", "disgust", "fear", "sad")
 

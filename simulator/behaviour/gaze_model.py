@@ -83,7 +83,7 @@ def target_contact(params: Mapping[str, Any], strategy: str, robot_gaze_on: bool
 @lru_cache(maxsize=4096)
 def _build(contact: float, persistence: float, aversion: tuple[float, ...]) -> GazeChain:
     w = aversion
-    ret = max(0.02, (1.0 - persistence) * 0.8)          # averted -> contact
+    ret = max(0.02, (1.0 - persistence) * 0.8)  # averted -> contact
     stay_contact = 1.0 - ret * (1.0 - contact) / contact  # solves pi_contact == contact
     stay_contact = min(0.99, max(0.0, stay_contact))
     rows: list[tuple[float, ...]] = []

@@ -144,13 +144,15 @@ class Generator:
             q -= change
         return q
 
-    def answer(self, robot_before: ExpressiveState, robot: ExpressiveState,
-               action: str | None) -> list[TimedEvent]:
+    def answer(
+        self, robot_before: ExpressiveState, robot: ExpressiveState, action: str | None
+    ) -> list[TimedEvent]:
         """One round's timed perception events (seconds from the end of the robot's question)."""
         p = self.persona
         if self.per_round_streams:
             self.rng = random.Random(
-                f"hri-user|{p.name}|{p.individual}|{self.seed}|{self.talk}|r{self.round}")
+                f"hri-user|{p.name}|{p.individual}|{self.seed}|{self.talk}|r{self.round}"
+            )
         self.round += 1
         rng = self.rng
         q = self.quality(robot_before, robot, action)
@@ -212,8 +214,9 @@ class Generator:
         dirs, self.gaze_state = chain.sample(rng, self.gaze_state, n_g, p.noise["gaze_confusion"])
         ge = _GAZE_EVENTS
         if face_lost:
-            events += [(j * g_dt, ge[d_i]) for j, d_i in enumerate(dirs)
-                       if not (lost_from <= j * g_dt <= lost_to)]
+            events += [
+                (j * g_dt, ge[d_i]) for j, d_i in enumerate(dirs) if not (lost_from <= j * g_dt <= lost_to)
+            ]
         else:
             events += [(j * g_dt, ge[d_i]) for j, d_i in enumerate(dirs)]
         e = p.emotions
@@ -223,13 +226,21 @@ class Generator:
         dist = emotion_distribution(e, mood)
         ee = _EMOTION_EVENTS
         half = 0.5 * e_dt
-        events += [(min(end, j * e_dt + half), ee[e_i])
-                   for j, e_i in enumerate(sample_emotions(rng, dist, n_e, p.noise["emotion_confusion"]))
-                   if not (lost_from <= j * e_dt <= lost_to)]
+        events += [
+            (min(end, j * e_dt + half), ee[e_i])
+            for j, e_i in enumerate(sample_emotions(rng, dist, n_e, p.noise["emotion_confusion"]))
+            if not (lost_from <= j * e_dt <= lost_to)
+        ]
 
         events.sort(key=lambda te: te[0])
         events.append((end, SilenceDetected(source="sim", duration=silence_s)))
-        self.last_truth = RoundTruth(quality=q, mood=mood, comfort=comfort,
-                                     contact_target=target_contact(g, self.strategy, robot.gaze, mood),
-                                     speech_s=speech_s, questions=n_questions, face_lost=face_lost)
+        self.last_truth = RoundTruth(
+            quality=q,
+            mood=mood,
+            comfort=comfort,
+            contact_target=target_contact(g, self.strategy, robot.gaze, mood),
+            speech_s=speech_s,
+            questions=n_questions,
+            face_lost=face_lost,
+        )
         return events

@@ -58,6 +58,7 @@ PREFERENCE_LEVELS: dict[str, tuple[str, ...]] = {
     "gaze": ("off", "on"),
 }
 
+
 def _num(lo: float, hi: float, *, exclusive_lo: bool = False) -> dict[str, Any]:
     """A number in [lo, hi] (``(lo, hi]`` with ``exclusive_lo``)."""
     low = {"exclusiveMinimum": lo} if exclusive_lo else {"minimum": lo}
@@ -79,59 +80,145 @@ _rate_hz = _num(0.1, 20)
 _sd = _num(0, 5)
 _seconds = _num(0, 10)
 _range = {"type": "array", "items": _seconds, "minItems": 2, "maxItems": 2}
-_texts = {"type": "array", "items": {"type": "string", "minLength": 1, "maxLength": 500},
-          "minItems": 1, "maxItems": 1000}
-PHRASES_SCHEMA: dict[str, Any] = {"type": "object", "properties": {"answers": _texts, "questions": _texts},
-                                  "additionalProperties": False, "required": ["answers", "questions"]}
+_texts = {
+    "type": "array",
+    "items": {"type": "string", "minLength": 1, "maxLength": 500},
+    "minItems": 1,
+    "maxItems": 1000,
+}
+PHRASES_SCHEMA: dict[str, Any] = {
+    "type": "object",
+    "properties": {"answers": _texts, "questions": _texts},
+    "additionalProperties": False,
+    "required": ["answers", "questions"],
+}
 #: At most this many ``interactions`` in a persona.
 MAX_INTERACTIONS = 32
 
 
 def _dist(keys: tuple[str, ...]) -> dict[str, Any]:
-    return {"type": "object", "properties": {k: _num01 for k in keys}, "additionalProperties": False,
-            "required": list(keys)}
+    return {
+        "type": "object",
+        "properties": {k: _num01 for k in keys},
+        "additionalProperties": False,
+        "required": list(keys),
+    }
 
 
 def _obj(props: dict[str, Any], required: list[str] | None = None) -> dict[str, Any]:
-    return {"type": "object", "properties": props, "additionalProperties": False,
-            "required": list(props) if required is None else required}
+    return {
+        "type": "object",
+        "properties": props,
+        "additionalProperties": False,
+        "required": list(props) if required is None else required,
+    }
 
 
-PERSONA_SCHEMA: dict[str, Any] = _obj({
-    "version": {"const": PERSONA_SCHEMA_VERSION},
-    "name": {"type": "string", "pattern": "^[a-z][a-z0-9_]*$", "maxLength": 64},
-    "description": {"type": "string", "maxLength": 4000},
-    "talkativeness": _num01,
-    "speech": _obj({"mean_s": _num(0, 300, exclusive_lo=True), "sigma": _num(0, 2),
-                    "utterances": {"type": "array", "items": _int(1, 20), "minItems": 2, "maxItems": 2},
-                    "pause_s": _range, "latency_s": _range, "silence_s": _num(0.2, 10)}),
-    "question_rate": _num(0, 1),
-    "emotions": _obj({"rate_hz": _rate_hz, "base": _dist(EMOTIONS), "valence_gain": _gain,
-                      "carry_over": _num01}),
-    "gaze": _obj({"rate_hz": _rate_hz, "contact": _num01, "persistence": _num01,
-                  "aversion": _dist(GAZE_DIRECTIONS[1:]), "stare_penalty": _num01,
-                  "random_penalty": _num01, "gaze_off_penalty": _num01, "valence_gain": _gain}),
-    "preferences": _obj({k: _obj({"level": {"enum": list(v)}, "strength": _strength,
-                                  "values": _obj({lv: _score for lv in v})},
-                                 required=["strength"])
-                         for k, v in PREFERENCE_LEVELS.items()}),
-    "interactions": {"type": "array", "maxItems": MAX_INTERACTIONS, "items": _obj({
-        "when": {"type": "object", "properties": {k: {"enum": list(v)} for k, v in PREFERENCE_LEVELS.items()},
-                 "additionalProperties": False, "minProperties": 2},
-        "score": _score, "strength": _strength, "description": {"type": "string", "maxLength": 500}},
-        required=["when", "strength"])},
-    "reaction": _obj({"comfort_gain": _gain, "mood_base": _num(-5, 5), "idle_penalty": _num(0, 5),
-                      "change_penalty": _num(0, 5)},
-                     required=["comfort_gain", "mood_base", "idle_penalty"]),
-    "noise": _obj({"mood_sd": _sd, "emotion_confusion": _num01, "gaze_confusion": _num01,
-                   "face_lost_rate": _num01}),
-    "individuals": _obj({"flips": {"type": "array", "items": _int(0, len(PREFERENCE_LEVELS)),
-                                   "minItems": 2, "maxItems": 2},
-                         "strength_sd": _num(0, 2), "talkativeness_sd": _num01, "flip_strength": _strength},
-                        required=["flips", "strength_sd", "talkativeness_sd"]),
-    "phrases": PHRASES_SCHEMA,
-}, required=["version", "name", "talkativeness", "speech", "question_rate", "emotions", "gaze",
-             "preferences", "reaction", "noise", "individuals"])
+PERSONA_SCHEMA: dict[str, Any] = _obj(
+    {
+        "version": {"const": PERSONA_SCHEMA_VERSION},
+        "name": {"type": "string", "pattern": "^[a-z][a-z0-9_]*$", "maxLength": 64},
+        "description": {"type": "string", "maxLength": 4000},
+        "talkativeness": _num01,
+        "speech": _obj(
+            {
+                "mean_s": _num(0, 300, exclusive_lo=True),
+                "sigma": _num(0, 2),
+                "utterances": {"type": "array", "items": _int(1, 20), "minItems": 2, "maxItems": 2},
+                "pause_s": _range,
+                "latency_s": _range,
+                "silence_s": _num(0.2, 10),
+            }
+        ),
+        "question_rate": _num(0, 1),
+        "emotions": _obj(
+            {"rate_hz": _rate_hz, "base": _dist(EMOTIONS), "valence_gain": _gain, "carry_over": _num01}
+        ),
+        "gaze": _obj(
+            {
+                "rate_hz": _rate_hz,
+                "contact": _num01,
+                "persistence": _num01,
+                "aversion": _dist(GAZE_DIRECTIONS[1:]),
+                "stare_penalty": _num01,
+                "random_penalty": _num01,
+                "gaze_off_penalty": _num01,
+                "valence_gain": _gain,
+            }
+        ),
+        "preferences": _obj(
+            {
+                k: _obj(
+                    {
+                        "level": {"enum": list(v)},
+                        "strength": _strength,
+                        "values": _obj({lv: _score for lv in v}),
+                    },
+                    required=["strength"],
+                )
+                for k, v in PREFERENCE_LEVELS.items()
+            }
+        ),
+        "interactions": {
+            "type": "array",
+            "maxItems": MAX_INTERACTIONS,
+            "items": _obj(
+                {
+                    "when": {
+                        "type": "object",
+                        "properties": {k: {"enum": list(v)} for k, v in PREFERENCE_LEVELS.items()},
+                        "additionalProperties": False,
+                        "minProperties": 2,
+                    },
+                    "score": _score,
+                    "strength": _strength,
+                    "description": {"type": "string", "maxLength": 500},
+                },
+                required=["when", "strength"],
+            ),
+        },
+        "reaction": _obj(
+            {
+                "comfort_gain": _gain,
+                "mood_base": _num(-5, 5),
+                "idle_penalty": _num(0, 5),
+                "change_penalty": _num(0, 5),
+            },
+            required=["comfort_gain", "mood_base", "idle_penalty"],
+        ),
+        "noise": _obj(
+            {"mood_sd": _sd, "emotion_confusion": _num01, "gaze_confusion": _num01, "face_lost_rate": _num01}
+        ),
+        "individuals": _obj(
+            {
+                "flips": {
+                    "type": "array",
+                    "items": _int(0, len(PREFERENCE_LEVELS)),
+                    "minItems": 2,
+                    "maxItems": 2,
+                },
+                "strength_sd": _num(0, 2),
+                "talkativeness_sd": _num01,
+                "flip_strength": _strength,
+            },
+            required=["flips", "strength_sd", "talkativeness_sd"],
+        ),
+        "phrases": PHRASES_SCHEMA,
+    },
+    required=[
+        "version",
+        "name",
+        "talkativeness",
+        "speech",
+        "question_rate",
+        "emotions",
+        "gaze",
+        "preferences",
+        "reaction",
+        "noise",
+        "individuals",
+    ],
+)
 
 
 def _phrases(d: Mapping[str, Any]) -> dict[str, tuple[str, ...]]:
@@ -143,9 +230,14 @@ def default_phrases() -> dict[str, tuple[str, ...]]:
     """The default bank of answers and questions (``simulator/phrases.yaml``, validated)."""
     loaded = load_yaml(PHRASES_FILE)
     data = loaded.data if isinstance(loaded.data, dict) else {}
-    problems = _schema_problems(loaded, {**PHRASES_SCHEMA, "properties": {
-        **PHRASES_SCHEMA["properties"], "version": {"const": 1}}, "required": ["version", "answers",
-                                                                               "questions"]})
+    problems = _schema_problems(
+        loaded,
+        {
+            **PHRASES_SCHEMA,
+            "properties": {**PHRASES_SCHEMA["properties"], "version": {"const": 1}},
+            "required": ["version", "answers", "questions"],
+        },
+    )
     if problems:
         raise ValidationError(problems)
     return _phrases(data)
@@ -244,19 +336,32 @@ class Persona:
         """The most comfortable robot state (the preferred levels where comfort is additive;
         otherwise the best of all 324 states, ties broken towards the preferred levels)."""
         p = self.preferences
-        levels_state = ExpressiveState(volume=p["volume"].level, speech_rate=p["speech_rate"].level,
-                                       pitch=p["pitch"].level, gesture_style=p["gesture"].level,
-                                       movements=p["movements"].level == "on", gaze=p["gaze"].level == "on",
-                                       gaze_strategy=gaze_strategy)
+        levels_state = ExpressiveState(
+            volume=p["volume"].level,
+            speech_rate=p["speech_rate"].level,
+            pitch=p["pitch"].level,
+            gesture_style=p["gesture"].level,
+            movements=p["movements"].level == "on",
+            gaze=p["gaze"].level == "on",
+            gaze_strategy=gaze_strategy,
+        )
         if self.additive:
             return levels_state
         import itertools
 
         best, best_c = levels_state, self.comfort(levels_state)
-        for v, r, pi, g, m, z in itertools.product(LEVELS, LEVELS, LEVELS, GESTURE_STYLES,
-                                                   (False, True), (False, True)):
-            st = ExpressiveState(volume=v, speech_rate=r, pitch=pi, gesture_style=g, movements=m, gaze=z,
-                                 gaze_strategy=gaze_strategy)
+        for v, r, pi, g, m, z in itertools.product(
+            LEVELS, LEVELS, LEVELS, GESTURE_STYLES, (False, True), (False, True)
+        ):
+            st = ExpressiveState(
+                volume=v,
+                speech_rate=r,
+                pitch=pi,
+                gesture_style=g,
+                movements=m,
+                gaze=z,
+                gaze_strategy=gaze_strategy,
+            )
             c = self.comfort(st)
             if c > best_c + 1e-12:
                 best, best_c = st, c
@@ -288,7 +393,8 @@ class Persona:
         flip = set(rng.choice(len(attrs), size=min(n_flip, len(attrs)), replace=False).tolist())
         sd = float(self.individuals["strength_sd"])
         flip_strength = float(self.individuals.get("flip_strength", DEFAULT_FLIP_STRENGTH)) * max(
-            (p.strength for p in self.preferences.values()), default=1.0)
+            (p.strength for p in self.preferences.values()), default=1.0
+        )
         prefs: dict[str, Preference] = {}
         devs: list[str] = []
         for i, attr in enumerate(attrs):
@@ -298,8 +404,12 @@ class Persona:
             if i in flip:
                 others = [lv for lv in PREFERENCE_LEVELS[attr] if lv != pref.level]
                 # prefer the opposite end: the most visible deviation
-                far = max(others, key=lambda lv: abs(PREFERENCE_LEVELS[attr].index(lv)
-                                                     - PREFERENCE_LEVELS[attr].index(pref.level)))
+                far = max(
+                    others,
+                    key=lambda lv: abs(
+                        PREFERENCE_LEVELS[attr].index(lv) - PREFERENCE_LEVELS[attr].index(pref.level)
+                    ),
+                )
                 level = far if rng.random() < 0.7 else str(rng.choice(others))
                 levels = PREFERENCE_LEVELS[attr]
                 shift = abs(levels.index(level) - levels.index(pref.level)) / (len(levels) - 1)
@@ -311,8 +421,13 @@ class Persona:
             prefs[attr] = Preference(level, round(strength, 4), pref.values)
         talk_sd = float(self.individuals["talkativeness_sd"])
         talk = float(np.clip(self.talkativeness + rng.normal(0.0, talk_sd), 0.05, 1.0))
-        return dataclasses.replace(self, preferences=prefs, talkativeness=round(talk, 4),
-                                   individual=str(seed), deviations=tuple(devs))
+        return dataclasses.replace(
+            self,
+            preferences=prefs,
+            talkativeness=round(talk, 4),
+            individual=str(seed),
+            deviations=tuple(devs),
+        )
 
 
 def _schema_problems(loaded: Any, schema: dict[str, Any]) -> list[Problem]:
@@ -368,14 +483,26 @@ def _check_sums(loaded: Any) -> list[Problem]:
             continue
         has_level, values = "level" in pref, pref.get("values")
         if has_level == (values is not None):
-            problems.append(loaded.problem(("preferences", attr), f"preferences.{attr}: give either "
-                                           "'level' (a preferred level) or 'values' (a score per level)"))
-        elif isinstance(values, dict) and attr in PREFERENCE_LEVELS \
-                and set(values) == set(PREFERENCE_LEVELS[attr]):
+            problems.append(
+                loaded.problem(
+                    ("preferences", attr),
+                    f"preferences.{attr}: give either "
+                    "'level' (a preferred level) or 'values' (a score per level)",
+                )
+            )
+        elif (
+            isinstance(values, dict)
+            and attr in PREFERENCE_LEVELS
+            and set(values) == set(PREFERENCE_LEVELS[attr])
+        ):
             scores = [values[lv] for lv in PREFERENCE_LEVELS[attr]]
             if all(isinstance(x, int | float) for x in scores) and scores.count(max(scores)) > 1:
-                problems.append(loaded.problem(("preferences", attr, "values"),
-                                               f"preferences.{attr}.values: the best level must be unique"))
+                problems.append(
+                    loaded.problem(
+                        ("preferences", attr, "values"),
+                        f"preferences.{attr}.values: the best level must be unique",
+                    )
+                )
     sp = d.get("speech") if isinstance(d.get("speech"), dict) else {}
     for key in ("utterances", "pause_s", "latency_s"):
         v = sp.get(key)
@@ -383,11 +510,20 @@ def _check_sums(loaded: Any) -> list[Problem]:
             problems.append(loaded.problem(("speech", key), f"speech.{key}: minimum {v[0]} > maximum {v[1]}"))
     pause = sp.get("pause_s")
     silence = sp.get("silence_s")
-    if isinstance(pause, list) and len(pause) == 2 and isinstance(silence, int | float) \
-            and all(isinstance(x, int | float) for x in pause) and pause[1] >= silence:
-        problems.append(loaded.problem(("speech", "pause_s"),
-                                       "speech.pause_s maximum must be shorter than speech.silence_s "
-                                       "(a pause that long would end the round)"))
+    if (
+        isinstance(pause, list)
+        and len(pause) == 2
+        and isinstance(silence, int | float)
+        and all(isinstance(x, int | float) for x in pause)
+        and pause[1] >= silence
+    ):
+        problems.append(
+            loaded.problem(
+                ("speech", "pause_s"),
+                "speech.pause_s maximum must be shorter than speech.silence_s "
+                "(a pause that long would end the round)",
+            )
+        )
     return problems
 
 
@@ -410,17 +546,31 @@ def load_persona_file(path: str | Path) -> Persona:
             prefs[k] = Preference(max(levels, key=lambda lv: scores[lv]), float(v["strength"]), scores)
         else:
             prefs[k] = Preference(str(v["level"]), float(v["strength"]))
-    interactions = tuple(Interaction({a: str(lv) for a, lv in x["when"].items()}, float(x.get("score", 1.0)),
-                                     float(x["strength"]), str(x.get("description", "")))
-                         for x in d.get("interactions", []))
-    return Persona(name=d["name"], description=str(d.get("description", "")).strip(),
-                   talkativeness=float(d["talkativeness"]), speech=d["speech"],
-                   question_rate=float(d["question_rate"]), emotions=d["emotions"], gaze=d["gaze"],
-                   preferences=prefs, reaction={k: float(v) for k, v in d["reaction"].items()},
-                   noise={k: float(v) for k, v in d["noise"].items()}, individuals=d["individuals"],
-                   interactions=interactions, file=str(path),
-                   phrases=_phrases(d["phrases"]) if "phrases" in d else default_phrases())
-
+    interactions = tuple(
+        Interaction(
+            {a: str(lv) for a, lv in x["when"].items()},
+            float(x.get("score", 1.0)),
+            float(x["strength"]),
+            str(x.get("description", "")),
+        )
+        for x in d.get("interactions", [])
+    )
+    return Persona(
+        name=d["name"],
+        description=str(d.get("description", "")).strip(),
+        talkativeness=float(d["talkativeness"]),
+        speech=d["speech"],
+        question_rate=float(d["question_rate"]),
+        emotions=d["emotions"],
+        gaze=d["gaze"],
+        preferences=prefs,
+        reaction={k: float(v) for k, v in d["reaction"].items()},
+        noise={k: float(v) for k, v in d["noise"].items()},
+        individuals=d["individuals"],
+        interactions=interactions,
+        file=str(path),
+        phrases=_phrases(d["phrases"]) if "phrases" in d else default_phrases(),
+    )
 
 
 def list_personas() -> list[str]:
@@ -439,8 +589,10 @@ def persona_path(name_or_path: str) -> Path:
         return p
     path = PERSONA_DIR / f"{name_or_path}.yaml"
     if not path.exists():
-        raise ConfigError(f"unknown persona {name_or_path!r} (known: {', '.join(list_personas())}; "
-                          "or give a path to a persona .yaml file)")
+        raise ConfigError(
+            f"unknown persona {name_or_path!r} (known: {', '.join(list_personas())}; "
+            "or give a path to a persona .yaml file)"
+        )
     return path
 
 

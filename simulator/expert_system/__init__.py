@@ -9,5 +9,13 @@
 from simulator.expert_system.engine import Judgement, RuleEngine, engine_for, rules_path
 from simulator.expert_system.language import Rule, RuleFile, load_rules, parse_rules
 
-__all__ = ["Judgement", "Rule", "RuleEngine", "RuleFile", "engine_for", "load_rules", "parse_rules",
-           "rules_path"]
+__all__ = [
+    "Judgement",
+    "Rule",
+    "RuleEngine",
+    "RuleFile",
+    "engine_for",
+    "load_rules",
+    "parse_rules",
+    "rules_path",
+]

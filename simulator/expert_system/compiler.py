@@ -38,6 +38,8 @@ def _close(c: Any) -> None:
 
 def _never(c: Any) -> None:  # pragma: no cover - the sink rule cannot fire
     raise AssertionError("the sink rule fired")
+
+
 Action = Callable[[Any], None]
 
 
@@ -72,8 +74,11 @@ def compile_rules(rf: RuleFile, name: str, actions: Mapping[int, Action]) -> tup
     ``actions[rule.index]`` is the Python callback of each rule.
     """
     rs = lang.ruleset(name)
-    kinds = sorted({"sample"} | {k for r in rf.rules for p in r.patterns for k in p.kinds}
-                   | {r.target for r in rf.rules if r.conclusion == "emit"})
+    kinds = sorted(
+        {"sample"}
+        | {k for r in rf.rules for p in r.patterns for k in p.kinds}
+        | {r.target for r in rf.rules if r.conclusion == "emit"}
+    )
     try:
         with rs:
             for r in rf.rules:
@@ -81,8 +86,11 @@ def compile_rules(rf: RuleFile, name: str, actions: Mapping[int, Action]) -> tup
             # A sink that never fires (its marker is never asserted) but takes every fact kind the
             # engine asserts, so no assert is ever "not handled": durable_rules 2.0.28 crashes
             # (abort / segfault) in delete_state after an unhandled assert in the same session.
-            when_all(pri(SINK_PRIORITY), m.kind == SINK_KIND,
-                     functools.reduce(operator.or_, [m.kind == k for k in kinds]))(_never)
+            when_all(
+                pri(SINK_PRIORITY),
+                m.kind == SINK_KIND,
+                functools.reduce(operator.or_, [m.kind == k for k in kinds]),
+            )(_never)
             # Closing rule: lets the engine run one (no-op) action in a session where no rule
             # fired, because delete_state crashes on a session in which no action ever ran.
             when_all(pri(SINK_PRIORITY), m.kind == CLOSE_KIND)(_close)

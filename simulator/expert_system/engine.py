@@ -102,20 +102,27 @@ class RuleEngine:
             try:
                 self._host.register_rulesets({ruleset_name: definition})
             except Exception as exc:  # noqa: BLE001 - durable's own limits, beyond what language.py checks
-                why = (f"durable_rules cannot build this rule file ({exc}): too many rules share one "
-                       "pattern or too many alternatives; see the limits in docs/simulator.md")
+                why = (
+                    f"durable_rules cannot build this rule file ({exc}): too many rules share one "
+                    "pattern or too many alternatives; see the limits in docs/simulator.md"
+                )
                 raise ValidationError([Problem(rules.file, 1, 1, why)]) from None
             self._ruleset = self._host.get_ruleset(ruleset_name)
         self._h = self._ruleset._handle
         # durable names the rules r_0, r_1, ... in compile order (the file's order, then hidden rules)
         self._by_key: dict[str, Rule | None] = {f"r_{r.index}": r for r in rules.rules}
         self._by_key.update({k: None for k in definition if k not in self._by_key})
-        self._emit_json = {r.index: json.dumps({"sid": _SID, "kind": r.target})
-                           for r in rules.rules if r.conclusion == "emit"}
-        self._stage_json = {lv: json.dumps({"sid": _SID, "kind": STAGE_KIND, "level": lv})
-                            for lv in self.levels}
-        self._sample_fields = sorted({t.field for r in rules.rules for p in r.patterns if "sample" in p.kinds
-                                      for t in p.tests})
+        self._emit_json = {
+            r.index: json.dumps({"sid": _SID, "kind": r.target})
+            for r in rules.rules
+            if r.conclusion == "emit"
+        }
+        self._stage_json = {
+            lv: json.dumps({"sid": _SID, "kind": STAGE_KIND, "level": lv}) for lv in self.levels
+        }
+        self._sample_fields = sorted(
+            {t.field for r in rules.rules for p in r.patterns if "sample" in p.kinds for t in p.tests}
+        )
         self._values = self._referenced_values(rules)
         # per level: for each rule, the derived-fact alternatives every positive pattern needs
         self._needs: dict[int, list[list[frozenset[str]]]] = {}
@@ -175,15 +182,17 @@ class RuleEngine:
             return
         message = result[1]
         while message:
-            key = message[2:message.index('"', 2)]
+            key = message[2 : message.index('"', 2)]
             rule = self._by_key.get(key)
             if rule is not None:
                 try:
                     self._fire(rule)
                 except BaseException as exc:
                     dre.abandon_action(h, handle)
-                    raise RuleError(f"{rule.file}:{rule.line}:{rule.col}: rule {rule.name} failed: "
-                                    f"{type(exc).__name__}: {exc}") from exc
+                    raise RuleError(
+                        f"{rule.file}:{rule.line}:{rule.col}: rule {rule.name} failed: "
+                        f"{type(exc).__name__}: {exc}"
+                    ) from exc
             message = dre.complete_and_start_action(h, handle)
 
     def evaluate_facts(self, sample: dict[str, Any], extra: Sequence[dict[str, Any]] = ()) -> Judgement:
@@ -226,21 +235,32 @@ class RuleEngine:
         self.samples += 1
         self.firings += len(self._fired)
         if not self._labels:
-            raise RuleError(f"{self.rules.file}: no rule concluded a label for this sample "
-                            f"(fired: {', '.join(r.name for r in self._fired) or 'none'}); add a rule "
-                            "that labels such samples (e.g. a low-priority 'then label neutral')")
+            raise RuleError(
+                f"{self.rules.file}: no rule concluded a label for this sample "
+                f"(fired: {', '.join(r.name for r in self._fired) or 'none'}); add a rule "
+                "that labels such samples (e.g. a low-priority 'then label neutral')"
+            )
         deciding = min(self._labels, key=lambda r: r.index)
         return Judgement(label=deciding.target, fired=list(self._fired), deciding=deciding, facts=sample)
 
-    def judge(self, before: RoundObservation, robot_before: ExpressiveState, action: str,
-              after: RoundObservation, features: Any = None) -> Judgement:
+    def judge(
+        self,
+        before: RoundObservation,
+        robot_before: ExpressiveState,
+        action: str,
+        after: RoundObservation,
+        features: Any = None,
+    ) -> Judgement:
         """The label (with its trace) of ``action`` taken in ``robot_before`` between two rounds.
 
         ``features`` may pass the sample's 51-column vector when the caller has computed it.
         """
         fields = sample_fields(before, robot_before, action, after, features)
-        extra = (share_facts("emotion", after.emotions) + share_facts("emotion_before", before.emotions)
-                 + share_facts("gaze", after.gaze))
+        extra = (
+            share_facts("emotion", after.emotions)
+            + share_facts("emotion_before", before.emotions)
+            + share_facts("gaze", after.gaze)
+        )
         return self.evaluate_facts(fields, extra)
 
 
@@ -259,8 +279,10 @@ def persona_rules(persona: Persona) -> Path:
     path = rules_path(persona.name)
     if not path.is_file():
         known = ", ".join(sorted(p.stem for p in RULES_DIR.glob("*.rules")))
-        raise ConfigError(f"{persona.file or persona.name}: persona {persona.name!r} has no rule file "
-                          f"(expected {path}; personas with rules: {known})")
+        raise ConfigError(
+            f"{persona.file or persona.name}: persona {persona.name!r} has no rule file "
+            f"(expected {path}; personas with rules: {known})"
+        )
     return path
 
 

@@ -67,7 +67,8 @@ AGGREGATE_FIELDS: dict[str, str] = {
 }
 
 NUMERIC_FIELDS: frozenset[str] = frozenset(n for n in FEATURE_NAMES if n != "action") | frozenset(
-    AGGREGATE_FIELDS)
+    AGGREGATE_FIELDS
+)
 
 #: Facts the engine asserts from a sample, and the fields they carry.
 BASE_FACTS: dict[str, dict[str, tuple[str, ...] | None]] = {
@@ -86,8 +87,13 @@ def _onoff(b: bool) -> str:
     return "on" if b else "off"
 
 
-def sample_fields(before: RoundObservation, robot: ExpressiveState, action: str,
-                  after: RoundObservation, features: np.ndarray | None = None) -> dict[str, Any]:
+def sample_fields(
+    before: RoundObservation,
+    robot: ExpressiveState,
+    action: str,
+    after: RoundObservation,
+    features: np.ndarray | None = None,
+) -> dict[str, Any]:
     """The fields of the ``sample`` fact (numbers rounded to 6 decimals, as in the dataset).
 
     ``features`` is the sample's 51-column vector if the caller has it already.
@@ -102,25 +108,48 @@ def sample_fields(before: RoundObservation, robot: ExpressiveState, action: str,
     cb = float(before.gaze.get("contact", 0.0))
     ca = float(after.gaze.get("contact", 0.0))
     agg = {
-        "pos_before": pos_b, "neg_before": neg_b, "neu_before": float(eb.get("neutral", 0.0)),
-        "pos_after": pos_a, "neg_after": neg_a, "neu_after": float(ea.get("neutral", 0.0)),
-        "valence_before": pos_b - neg_b, "valence_after": pos_a - neg_a,
-        "d_valence": (pos_a - neg_a) - (pos_b - neg_b), "d_pos": pos_a - pos_b, "d_neg": neg_a - neg_b,
-        "contact_before": cb, "contact_after": ca, "d_contact": ca - cb,
+        "pos_before": pos_b,
+        "neg_before": neg_b,
+        "neu_before": float(eb.get("neutral", 0.0)),
+        "pos_after": pos_a,
+        "neg_after": neg_a,
+        "neu_after": float(ea.get("neutral", 0.0)),
+        "valence_before": pos_b - neg_b,
+        "valence_after": pos_a - neg_a,
+        "d_valence": (pos_a - neg_a) - (pos_b - neg_b),
+        "d_pos": pos_a - pos_b,
+        "d_neg": neg_a - neg_b,
+        "contact_before": cb,
+        "contact_after": ca,
+        "d_contact": ca - cb,
         "side_after": float(after.gaze.get("left", 0.0)) + float(after.gaze.get("right", 0.0)),
-        "down_after": float(after.gaze.get("down", 0.0)), "up_after": float(after.gaze.get("up", 0.0)),
-        "speech": float(before.user_speech_time), "questions": float(before.number_of_question_asked),
+        "down_after": float(after.gaze.get("down", 0.0)),
+        "up_after": float(after.gaze.get("up", 0.0)),
+        "speech": float(before.user_speech_time),
+        "questions": float(before.number_of_question_asked),
         "face_lost": float(before.triggered.get("face_lost", 0)),
         "changed": float(robot.apply(action) != robot),
     }
     d.update({k: round(v, 6) for k, v in agg.items()})
-    d.update({"action": action, "volume": robot.volume, "speech_rate": robot.speech_rate,
-              "pitch": robot.pitch, "gesture": robot.gesture_style, "movements": _onoff(robot.movements),
-              "robot_gaze": _onoff(robot.gaze), "strategy": robot.gaze_strategy})
+    d.update(
+        {
+            "action": action,
+            "volume": robot.volume,
+            "speech_rate": robot.speech_rate,
+            "pitch": robot.pitch,
+            "gesture": robot.gesture_style,
+            "movements": _onoff(robot.movements),
+            "robot_gaze": _onoff(robot.gaze),
+            "strategy": robot.gaze_strategy,
+        }
+    )
     return d
 
 
 def share_facts(kind: str, shares: dict[str, float] | Any) -> list[dict[str, Any]]:
     """``emotion`` / ``emotion_before`` / ``gaze`` facts: one per observed value with its share."""
-    return [{"kind": kind, "value": k, "share": round(float(v), 6)}
-            for k, v in sorted(shares.items()) if float(v) > 0.0]
+    return [
+        {"kind": kind, "value": k, "share": round(float(v), 6)}
+        for k, v in sorted(shares.items())
+        if float(v) > 0.0
+    ]

@@ -46,12 +46,15 @@ from framework.core.errors import Problem, ValidationError
 from framework.interaction.features import LABELS
 from simulator.expert_system.facts import BASE_FACTS
 
-_TOKEN = re.compile(r"""
+_TOKEN = re.compile(
+    r"""
     (?P<ws>[ \t\r]+) | (?P<nl>\n) | (?P<comment>\#[^\n]*)
   | (?P<num>-?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?)
   | (?P<name>[A-Za-z_][A-Za-z0-9_]*) | (?P<qname>'[A-Za-z_][A-Za-z0-9_]*')
   | (?P<op><=|>=|==|!=|<|>) | (?P<punct>[|&,():])
-""", re.VERBOSE)
+""",
+    re.VERBOSE,
+)
 
 KEYWORDS = frozenset({"rule", "priority", "all", "none", "then", "emit", "label"})
 OPS = ("==", "!=", "<", "<=", ">", ">=")
@@ -116,8 +119,8 @@ class Rule:
     priority: int
     patterns: tuple[Pattern, ...]
     conclusion: str  # "emit" | "label"
-    target: str      # fact name or label
-    index: int       # position in the file (0-based)
+    target: str  # fact name or label
+    index: int  # position in the file (0-based)
     line: int
     col: int
     file: str = ""
@@ -162,8 +165,7 @@ class _Parser:
             m = _TOKEN.match(text, pos)
             col = pos - line_start + 1
             if not m:
-                raise ValidationError([Problem(self.file, line, col,
-                                               f"unexpected character {text[pos]!r}")])
+                raise ValidationError([Problem(self.file, line, col, f"unexpected character {text[pos]!r}")])
             kind = m.lastgroup or ""
             if kind == "nl":
                 line += 1
@@ -237,8 +239,9 @@ class _Parser:
             target, concl = lab.text, "label"
         else:
             raise self.error(tok, "expected 'emit' or 'label' after 'then'")
-        return Rule(name.text, priority, tuple(patterns), concl, target, index, start.line, start.col,
-                    self.file)
+        return Rule(
+            name.text, priority, tuple(patterns), concl, target, index, start.line, start.col, self.file
+        )
 
     def item(self) -> Pattern:
         tok = self.peek()
@@ -292,8 +295,15 @@ def _check_limits(rf: RuleFile) -> list[Problem]:
     """durable_rules' limits (see :data:`MAX_RULES`), at the rule or test that crosses them."""
     if len(rf.rules) > MAX_RULES:
         r = rf.rules[MAX_RULES]
-        return [Problem(rf.file, r.line, r.col, f"more than {MAX_RULES} rules in one file (durable_rules "
-                        f"cannot build more; this file has {len(rf.rules)})")]
+        return [
+            Problem(
+                rf.file,
+                r.line,
+                r.col,
+                f"more than {MAX_RULES} rules in one file (durable_rules "
+                f"cannot build more; this file has {len(rf.rules)})",
+            )
+        ]
     total = 0
     for r in rf.rules:
         for p in r.patterns:
@@ -302,9 +312,16 @@ def _check_limits(rf: RuleFile) -> list[Problem]:
             for n, line, col in items:
                 total += n if n > 1 else 0
                 if total > MAX_ALTERNATIVES:
-                    return [Problem(rf.file, line, col, f"more than {MAX_ALTERNATIVES} '|' alternatives in "
-                                    "one file (durable_rules cannot build more); split them into rules "
-                                    "that emit a shared fact")]
+                    return [
+                        Problem(
+                            rf.file,
+                            line,
+                            col,
+                            f"more than {MAX_ALTERNATIVES} '|' alternatives in "
+                            "one file (durable_rules cannot build more); split them into rules "
+                            "that emit a shared fact",
+                        )
+                    ]
     return []
 
 
@@ -317,24 +334,44 @@ def _check(rf: RuleFile) -> list[Problem]:
     emitted_at: dict[str, int] = {}  # fact -> smallest priority that emits it
     for r in rf.rules:
         if r.name in seen:
-            problems.append(Problem(rf.file, r.line, r.col, f"duplicate rule name {r.name!r} "
-                                                             f"(first at line {seen[r.name].line})"))
+            problems.append(
+                Problem(
+                    rf.file,
+                    r.line,
+                    r.col,
+                    f"duplicate rule name {r.name!r} (first at line {seen[r.name].line})",
+                )
+            )
         seen.setdefault(r.name, r)
         if r.conclusion == "emit":
             if r.target in BASE_FACTS:
-                problems.append(Problem(rf.file, r.line, r.col, f"rule {r.name}: cannot emit {r.target!r}, "
-                                                                 "it is a base fact"))
+                problems.append(
+                    Problem(
+                        rf.file, r.line, r.col, f"rule {r.name}: cannot emit {r.target!r}, it is a base fact"
+                    )
+                )
             emitted_at[r.target] = min(r.priority, emitted_at.get(r.target, r.priority))
     for r in rf.rules:
         if not any(not p.negated for p in r.patterns):
-            problems.append(Problem(rf.file, r.line, r.col,
-                                    f"rule {r.name}: needs at least one fact that is present "
-                                    "(not only none(...))"))
+            problems.append(
+                Problem(
+                    rf.file,
+                    r.line,
+                    r.col,
+                    f"rule {r.name}: needs at least one fact that is present (not only none(...))",
+                )
+            )
         for p in r.patterns:
             base = [k for k in p.kinds if k in BASE_FACTS]
             if base and len(base) != len(p.kinds):
-                problems.append(Problem(rf.file, p.line, p.col, "cannot mix base facts "
-                                        f"({', '.join(base)}) and derived facts in one pattern"))
+                problems.append(
+                    Problem(
+                        rf.file,
+                        p.line,
+                        p.col,
+                        f"cannot mix base facts ({', '.join(base)}) and derived facts in one pattern",
+                    )
+                )
                 continue
             if len(set(base)) > 1:
                 problems.append(Problem(rf.file, p.line, p.col, "one pattern matches one base fact kind"))
@@ -344,45 +381,83 @@ def _check(rf: RuleFile) -> list[Problem]:
                 for t in p.tests:
                     if t.field not in fields:
                         known = sorted(fields)
-                        hint = (", ".join(known) if len(known) < 12 else
-                                "see docs/simulator.md (feature names, pos_after, d_contact, "
-                                "action, volume, ...)")
-                        problems.append(Problem(rf.file, t.line, t.col,
-                                                f"{base[0]} has no field {t.field!r} (known: {hint})"))
+                        hint = (
+                            ", ".join(known)
+                            if len(known) < 12
+                            else "see docs/simulator.md (feature names, pos_after, d_contact, "
+                            "action, volume, ...)"
+                        )
+                        problems.append(
+                            Problem(
+                                rf.file, t.line, t.col, f"{base[0]} has no field {t.field!r} (known: {hint})"
+                            )
+                        )
                         continue
                     allowed = fields[t.field]
                     if allowed is None:  # numeric
                         if any(isinstance(v, str) for v in t.values):
-                            problems.append(Problem(rf.file, t.line, t.col,
-                                                    f"{t.field} is a number: compare it with a number"))
+                            problems.append(
+                                Problem(
+                                    rf.file, t.line, t.col, f"{t.field} is a number: compare it with a number"
+                                )
+                            )
                         elif len(t.values) > 1 and t.op not in ("==", "!="):
-                            problems.append(Problem(rf.file, t.line, t.col,
-                                                    f"alternatives ('|') only work with == and != "
-                                                    f"(in {t.text()})"))
+                            problems.append(
+                                Problem(
+                                    rf.file,
+                                    t.line,
+                                    t.col,
+                                    f"alternatives ('|') only work with == and != (in {t.text()})",
+                                )
+                            )
                     else:
                         if t.op not in ("==", "!="):
-                            problems.append(Problem(rf.file, t.line, t.col,
-                                                    f"{t.field} is a category: use == or != (not {t.op})"))
+                            problems.append(
+                                Problem(
+                                    rf.file,
+                                    t.line,
+                                    t.col,
+                                    f"{t.field} is a category: use == or != (not {t.op})",
+                                )
+                            )
                         bad = [v for v in t.values if v not in allowed]
                         if bad:
-                            problems.append(Problem(rf.file, t.line, t.col,
-                                                    f"{t.field} cannot be {bad[0]!r} "
-                                                    f"(known: {', '.join(allowed)})"))
+                            problems.append(
+                                Problem(
+                                    rf.file,
+                                    t.line,
+                                    t.col,
+                                    f"{t.field} cannot be {bad[0]!r} (known: {', '.join(allowed)})",
+                                )
+                            )
                 continue
             for k in p.kinds:
                 if k not in emitted_at:
-                    problems.append(Problem(rf.file, p.line, p.col,
-                                            f"rule {r.name}: fact {k!r} is neither a base fact "
-                                            f"({', '.join(BASE_FACTS)}) nor emitted by any rule"))
+                    problems.append(
+                        Problem(
+                            rf.file,
+                            p.line,
+                            p.col,
+                            f"rule {r.name}: fact {k!r} is neither a base fact "
+                            f"({', '.join(BASE_FACTS)}) nor emitted by any rule",
+                        )
+                    )
                 elif emitted_at[k] >= r.priority:
-                    problems.append(Problem(rf.file, p.line, p.col,
-                                            f"rule {r.name} (priority {r.priority}) uses fact {k!r}, "
-                                            f"which is first emitted at priority {emitted_at[k]}: a rule "
-                                            "can only use facts of earlier levels (smaller numbers)"))
+                    problems.append(
+                        Problem(
+                            rf.file,
+                            p.line,
+                            p.col,
+                            f"rule {r.name} (priority {r.priority}) uses fact {k!r}, "
+                            f"which is first emitted at priority {emitted_at[k]}: a rule "
+                            "can only use facts of earlier levels (smaller numbers)",
+                        )
+                    )
             if p.tests:
                 t = p.tests[0]
-                problems.append(Problem(rf.file, t.line, t.col,
-                                        f"derived fact {p.kinds[0]!r} has no fields to test"))
+                problems.append(
+                    Problem(rf.file, t.line, t.col, f"derived fact {p.kinds[0]!r} has no fields to test")
+                )
     if rf.rules and not any(r.conclusion == "label" for r in rf.rules):
         problems.append(Problem(rf.file, 1, 1, "no rule concludes a label (then label good|bad|neutral)"))
     if not rf.rules:
@@ -404,8 +479,9 @@ def load_rules(path: str | Path) -> RuleFile:
     p = Path(path)
     try:
         if p.stat().st_size > MAX_RULE_FILE_BYTES:
-            raise ValidationError([Problem(str(p), 1, 1, f"rule file is larger than "
-                                           f"{MAX_RULE_FILE_BYTES // 1024} KiB")])
+            raise ValidationError(
+                [Problem(str(p), 1, 1, f"rule file is larger than {MAX_RULE_FILE_BYTES // 1024} KiB")]
+            )
         text = p.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         reason = exc.strerror if isinstance(exc, OSError) else f"not UTF-8 text ({exc.reason})"

@@ -145,8 +145,9 @@ class SimulatedParticipant:
         exc = task.exception()
         log.error("simulated participant: %s failed: %r", task.get_name(), exc)
         if self._bus is not None:
-            self._bus.publish_nowait(ErrorEvent(source=f"participant:{task.get_name()}",
-                                                message=f"{type(exc).__name__}: {exc}"))
+            self._bus.publish_nowait(
+                ErrorEvent(source=f"participant:{task.get_name()}", message=f"{type(exc).__name__}: {exc}")
+            )
 
 
 def _with_source(ev: Event, source: str) -> Event:

@@ -61,8 +61,9 @@ class SimulatedPepper(RobotBackend):
     async def say(self, text: str, *, question: bool = False) -> float:
         bus, clock = self._require()
         duration = speech_duration(text, self.state.speech_rate)
-        await bus.publish(RobotSpeechStarted(robot=self.robot_id, text=text, duration=round(duration, 6),
-                                             question=question))
+        await bus.publish(
+            RobotSpeechStarted(robot=self.robot_id, text=text, duration=round(duration, 6), question=question)
+        )
         await clock.sleep(duration)
         await bus.publish(RobotSpeechFinished(robot=self.robot_id, text=text))
         return duration
@@ -70,8 +71,9 @@ class SimulatedPepper(RobotBackend):
     async def gesture(self, name: str) -> None:
         bus, clock = self._require()
         style = self.state.gesture_style
-        await bus.publish(ActionExecuted(robot=self.robot_id, name="gesture",
-                                         params={"name": name, "style": style}))
+        await bus.publish(
+            ActionExecuted(robot=self.robot_id, name="gesture", params={"name": name, "style": style})
+        )
         await clock.sleep(GESTURE_DURATION_S[style])
 
     async def set_state(self, state: ExpressiveState, *, cause: str = "") -> None:

@@ -19,5 +19,11 @@ from simulator.standin.person import (
 )
 from simulator.standin.server import Call, StandInRobot
 
-__all__ = ["Call", "PersonDriver", "ScriptedPersonDriver", "SimulatedPersonDriver", "StandInRobot",
-           "naoqi_effects"]
+__all__ = [
+    "Call",
+    "PersonDriver",
+    "ScriptedPersonDriver",
+    "SimulatedPersonDriver",
+    "StandInRobot",
+    "naoqi_effects",
+]

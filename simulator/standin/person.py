@@ -124,10 +124,15 @@ class PersonState:
 
 def neutral_mood() -> dict[str, Any]:
     """An ALMood ``PersonState`` with no confident expression."""
-    return {"valence": [0.0, 0.0], "attention": [0.0, 0.0], "bodyLanguageState": {"ease": [0.0, 0.0]},
-            "smile": [0.0, 0.0],
-            "expressions": {k: [0.0, 0.0] for k in ("calm", "anger", "joy", "sorrow", "laughter",
-                                                   "excitement", "surprise")}}
+    return {
+        "valence": [0.0, 0.0],
+        "attention": [0.0, 0.0],
+        "bodyLanguageState": {"ease": [0.0, 0.0]},
+        "smile": [0.0, 0.0],
+        "expressions": {
+            k: [0.0, 0.0] for k in ("calm", "anger", "joy", "sorrow", "laughter", "excitement", "surprise")
+        },
+    }
 
 
 def face_detected_value(timestamp_s: float) -> list[Any]:
@@ -143,8 +148,14 @@ def head_angles_for(direction: str, threshold: float) -> list[float]:
     """A ``HeadAngles`` value that :func:`~framework.robots.naoqi.mapping.gaze_direction` classifies
     as ``direction``."""
     a = 2.0 * threshold
-    return {"left": [a, 0.0, 0.0], "right": [-a, 0.0, 0.0], "down": [0.0, a, 0.0], "up": [0.0, -a, 0.0],
-            "diagonal": [a, a, 0.0], "contact": [0.0, 0.0, 0.0]}[direction]
+    return {
+        "left": [a, 0.0, 0.0],
+        "right": [-a, 0.0, 0.0],
+        "down": [0.0, a, 0.0],
+        "up": [0.0, -a, 0.0],
+        "diagonal": [a, a, 0.0],
+        "contact": [0.0, 0.0, 0.0],
+    }[direction]
 
 
 def face_scores_for(emotion: str, strength: float = 0.9) -> list[float]:
@@ -178,14 +189,22 @@ def naoqi_effects(ev: Event, person: PersonState, now_s: float) -> list[MemoryEf
                 person.looking = True
                 out.append(MemoryEffect("raise", "GazeAnalysis/PersonStartsLookingAtRobot", pid))
         else:
-            out.append(MemoryEffect("insert", f"PeoplePerception/Person/{pid}/HeadAngles",
-                                    head_angles_for(ev.direction, person.gaze_threshold)))
+            out.append(
+                MemoryEffect(
+                    "insert",
+                    f"PeoplePerception/Person/{pid}/HeadAngles",
+                    head_angles_for(ev.direction, person.gaze_threshold),
+                )
+            )
             if person.looking:
                 person.looking = False
                 out.append(MemoryEffect("raise", "GazeAnalysis/PersonStopsLookingAtRobot", pid))
     elif isinstance(ev, EmotionSample):
-        out.append(MemoryEffect("insert", f"PeoplePerception/Person/{pid}/ExpressionProperties",
-                                face_scores_for(ev.emotion)))
+        out.append(
+            MemoryEffect(
+                "insert", f"PeoplePerception/Person/{pid}/ExpressionProperties", face_scores_for(ev.emotion)
+            )
+        )
         mood = neutral_mood()
         for key, emotion in mapping.MOOD_EXPRESSIONS.items():
             if emotion == ev.emotion:

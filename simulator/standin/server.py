@@ -79,8 +79,15 @@ class Services:
 class StandInRobot:
     """Hosts the stand-in services and plays the person's reactions (see module docs)."""
 
-    def __init__(self, driver: PersonDriver, *, speed: float = 1.0, face_period_s: float = 0.5,
-                 record: str | Path | None = None, omit: tuple[str, ...] = ()) -> None:
+    def __init__(
+        self,
+        driver: PersonDriver,
+        *,
+        speed: float = 1.0,
+        face_period_s: float = 0.5,
+        record: str | Path | None = None,
+        omit: tuple[str, ...] = (),
+    ) -> None:
         if speed <= 0:
             raise ValueError("speed must be positive")
         self.driver = driver
@@ -170,8 +177,12 @@ class StandInRobot:
             self._calls_cv.notify_all()
             stall = self._stalled.get((service, method))
             if self._record_file is not None:
-                self._record_file.write(json.dumps({"service": service, "method": method, "args": list(args),
-                                                    "t": call.t}, default=repr) + "\n")
+                self._record_file.write(
+                    json.dumps(
+                        {"service": service, "method": method, "args": list(args), "t": call.t}, default=repr
+                    )
+                    + "\n"
+                )
                 self._record_file.flush()
         if stall is not None:
             stall.wait(120.0)
@@ -227,10 +238,18 @@ class StandInRobot:
         breath = s.motion.breath.get("Body", True) if s.motion is not None else True
         background = s.background.enabled if s.background is not None else True
         gaze = s.awareness.enabled if s.awareness is not None else True
-        strategy = (mapping.strategy_of_engagement(s.awareness.engagement) if s.awareness is not None
-                    else "human")
-        return ExpressiveState(volume=volume, speech_rate=speed, pitch=pitch, gesture_style=style,
-                               movements=bool(breath and background), gaze=bool(gaze), gaze_strategy=strategy)
+        strategy = (
+            mapping.strategy_of_engagement(s.awareness.engagement) if s.awareness is not None else "human"
+        )
+        return ExpressiveState(
+            volume=volume,
+            speech_rate=speed,
+            pitch=pitch,
+            gesture_style=style,
+            movements=bool(breath and background),
+            gaze=bool(gaze),
+            gaze_strategy=strategy,
+        )
 
     def on_robot_event(self, key: str, value: Any) -> None:
         """ALMemory.raiseEvent by the backend: the AdaptiveHRI/* announcements drive the person."""
@@ -276,8 +295,9 @@ class StandInRobot:
             self._answer_cancel.set()
         cancel = self._answer_cancel = threading.Event()
         ordered = sorted(events, key=lambda te: te[0])
-        thread = threading.Thread(target=self._play_events, args=(ordered, cancel), name="standin-answer",
-                                  daemon=True)
+        thread = threading.Thread(
+            target=self._play_events, args=(ordered, cancel), name="standin-answer", daemon=True
+        )
         self._answer_threads = [t for t in self._answer_threads if t.is_alive()] + [thread]
         thread.start()
 

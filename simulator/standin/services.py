@@ -120,8 +120,13 @@ class ALTextToSpeech(_Service):
     def __init__(self, robot: StandIn) -> None:
         super().__init__(robot)
         self.volume = 0.7
-        self.params: dict[str, float] = {"speed": 100.0, "pitchShift": 1.0, "doubleVoice": 0.0,
-                                         "doubleVoiceLevel": 0.0, "doubleVoiceTimeShift": 0.0}
+        self.params: dict[str, float] = {
+            "speed": 100.0,
+            "pitchShift": 1.0,
+            "doubleVoice": 0.0,
+            "doubleVoiceLevel": 0.0,
+            "doubleVoiceTimeShift": 0.0,
+        }
         self.language = "English"
         self._stop = threading.Event()
 
@@ -416,7 +421,20 @@ class ALAudioDevice(_Service):
 
 
 SERVICE_CLASSES: tuple[type[_Service], ...] = (
-    ALMemory, ALTextToSpeech, ALAnimatedSpeech, ALAnimationPlayer, ALMotion, ALBackgroundMovement,
-    ALListeningMovement, ALBasicAwareness, ALTracker, ALFaceDetection, ALGazeAnalysis,
-    ALFaceCharacteristics, ALSoundDetection, ALSpeechRecognition, ALMood, ALAudioDevice,
+    ALMemory,
+    ALTextToSpeech,
+    ALAnimatedSpeech,
+    ALAnimationPlayer,
+    ALMotion,
+    ALBackgroundMovement,
+    ALListeningMovement,
+    ALBasicAwareness,
+    ALTracker,
+    ALFaceDetection,
+    ALGazeAnalysis,
+    ALFaceCharacteristics,
+    ALSoundDetection,
+    ALSpeechRecognition,
+    ALMood,
+    ALAudioDevice,
 )

@@ -22,8 +22,14 @@ from simulator.user.simulated_user import SimulatedUser, TimedEvent
 class PersonaUser(SimulatedUser):
     """A person of a persona (or an individual sampled from it), judged by the persona's rules."""
 
-    def __init__(self, persona: Persona, *, seed: int = 0, rules: RuleEngine | None = None,
-                 per_round_streams: bool = False) -> None:
+    def __init__(
+        self,
+        persona: Persona,
+        *,
+        seed: int = 0,
+        rules: RuleEngine | None = None,
+        per_round_streams: bool = False,
+    ) -> None:
         self.profile = persona
         self.persona = persona.name
         self.individual = persona.individual
@@ -50,14 +56,21 @@ class PersonaUser(SimulatedUser):
     def last_truth(self) -> RoundTruth | None:
         return self.generator.last_truth
 
-    def judge(self, before: RoundObservation, robot_before: ExpressiveState, action: str,
-              after: RoundObservation) -> str:
+    def judge(
+        self, before: RoundObservation, robot_before: ExpressiveState, action: str, after: RoundObservation
+    ) -> str:
         j = self.rules.judge(before, robot_before, action, after)
         self.last_judgement = j
         return j.label
 
-    def judge_features(self, before: RoundObservation, robot_before: ExpressiveState, action: str,
-                       after: RoundObservation, features: Any) -> str:
+    def judge_features(
+        self,
+        before: RoundObservation,
+        robot_before: ExpressiveState,
+        action: str,
+        after: RoundObservation,
+        features: Any,
+    ) -> str:
         """:meth:`judge` with the sample's 51-column vector already computed (batch path)."""
         j = self.rules.judge(before, robot_before, action, after, features)
         self.last_judgement = j
@@ -66,16 +79,24 @@ class PersonaUser(SimulatedUser):
     def judge_feedback(self, feedback: Feedback) -> str:
         """:meth:`judge` on the feedback's sample columns (computed once, shared with learning)."""
         ctx = feedback.context
-        return self.judge_features(ctx.observation, ctx.robot_state, feedback.action, feedback.after,
-                                   feedback.sample)
+        return self.judge_features(
+            ctx.observation, ctx.robot_state, feedback.action, feedback.after, feedback.sample
+        )
 
-    def explain(self, before: RoundObservation, robot_before: ExpressiveState, action: str,
-                after: RoundObservation) -> Judgement:
+    def explain(
+        self, before: RoundObservation, robot_before: ExpressiveState, action: str, after: RoundObservation
+    ) -> Judgement:
         return self.rules.judge(before, robot_before, action, after)
 
 
-def create_user(persona: str = "talkative", individual: int | None = None, seed: int = 0,
-                *, rules: str | Path | None = None, per_round_streams: bool = False) -> PersonaUser:
+def create_user(
+    persona: str = "talkative",
+    individual: int | None = None,
+    seed: int = 0,
+    *,
+    rules: str | Path | None = None,
+    per_round_streams: bool = False,
+) -> PersonaUser:
     """A simulated user of ``persona`` (a shipped name or a persona file path).
 
     ``individual`` samples a specific person whose preferences deviate from the persona's

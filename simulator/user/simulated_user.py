@@ -44,8 +44,9 @@ class SimulatedUser(ABC):
         """The user's answer to ``prompt`` as timed perception events, ending with silence."""
 
     @abstractmethod
-    def judge(self, before: RoundObservation, robot_before: ExpressiveState, action: str,
-              after: RoundObservation) -> str:
+    def judge(
+        self, before: RoundObservation, robot_before: ExpressiveState, action: str, after: RoundObservation
+    ) -> str:
         """The expert-system label (``good``/``bad``/``neutral``) of ``action``."""
 
     def judge_feedback(self, feedback: Feedback) -> str:

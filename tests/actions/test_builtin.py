@@ -47,10 +47,17 @@ class ScriptedUser(SimulatedUser):
     def __init__(self, answer: list[TimedEvent] | None = None) -> None:
         self.calls: list[tuple[str, ExpressiveState, str | None]] = []
         self.talks: list[tuple[int, str]] = []
-        self._answer = answer if answer is not None else [
-            (0.5, SpeechStarted()), (1.0, GazeSample(direction="left")),
-            (2.0, EmotionSample(emotion="happy")), (3.0, SpeechEnded(duration=2.5, text="fine")),
-            (4.5, SilenceDetected(duration=1.5))]
+        self._answer = (
+            answer
+            if answer is not None
+            else [
+                (0.5, SpeechStarted()),
+                (1.0, GazeSample(direction="left")),
+                (2.0, EmotionSample(emotion="happy")),
+                (3.0, SpeechEnded(duration=2.5, text="fine")),
+                (4.5, SilenceDetected(duration=1.5)),
+            ]
+        )
 
     def start_talk(self, talk: int, gaze_strategy: str) -> None:
         self.talks.append((talk, gaze_strategy))
@@ -59,8 +66,9 @@ class ScriptedUser(SimulatedUser):
         self.calls.append((prompt, robot, action))
         return list(self._answer)
 
-    def judge(self, before: RoundObservation, robot_before: ExpressiveState, action: str,
-              after: RoundObservation) -> str:
+    def judge(
+        self, before: RoundObservation, robot_before: ExpressiveState, action: str, after: RoundObservation
+    ) -> str:
         return "good" if action == "louder" else "bad"
 
 
@@ -95,6 +103,7 @@ def events_of(messages: list[Message], kind: type[Event]) -> list[tuple[float, A
 def execute(name: str, params: dict[str, Any] | None = None) -> Any:
     async def body(ctx: ActionContext) -> Any:
         return await get_action(name).execute(ctx, params or {})
+
     return body
 
 
@@ -118,27 +127,31 @@ def test_parameter_schemas_are_valid_json_schema(name: str) -> None:
     assert cls.description
 
 
-@pytest.mark.parametrize(("name", "params", "valid"), [
-    ("say", {"text": "Hello"}, True),
-    ("say", {}, False),
-    ("say", {"text": 3}, False),
-    ("say", {"text": "Hi", "loud": True}, False),
-    ("ask", {"text": "Why?"}, True),
-    ("wait", {"seconds": 1.5}, True),
-    ("wait", {"seconds": -1}, False),
-    ("wait", {"seconds": "2"}, False),
-    ("gesture", {"name": "wave"}, True),
-    ("animation", {"name": "nod"}, True),
-    ("gaze_strategy", {"strategy": "stare"}, True),
-    ("gaze_strategy", {"strategy": "glare"}, False),
-    ("look_at", {}, True),
-    ("look_at", {"yaw": 0.3, "pitch": -0.2}, True),
-    ("look_at", {"yaw": 9.0}, False),
-    ("louder", {}, True),
-    ("louder", {"by": 2}, False),
-])
-def test_parameters_are_checked_by_the_declared_schema(name: str, params: dict[str, Any],
-                                                       valid: bool) -> None:
+@pytest.mark.parametrize(
+    ("name", "params", "valid"),
+    [
+        ("say", {"text": "Hello"}, True),
+        ("say", {}, False),
+        ("say", {"text": 3}, False),
+        ("say", {"text": "Hi", "loud": True}, False),
+        ("ask", {"text": "Why?"}, True),
+        ("wait", {"seconds": 1.5}, True),
+        ("wait", {"seconds": -1}, False),
+        ("wait", {"seconds": "2"}, False),
+        ("gesture", {"name": "wave"}, True),
+        ("animation", {"name": "nod"}, True),
+        ("gaze_strategy", {"strategy": "stare"}, True),
+        ("gaze_strategy", {"strategy": "glare"}, False),
+        ("look_at", {}, True),
+        ("look_at", {"yaw": 0.3, "pitch": -0.2}, True),
+        ("look_at", {"yaw": 9.0}, False),
+        ("louder", {}, True),
+        ("louder", {"by": 2}, False),
+    ],
+)
+def test_parameters_are_checked_by_the_declared_schema(
+    name: str, params: dict[str, Any], valid: bool
+) -> None:
     validator = jsonschema.Draft202012Validator(ACTIONS.get(name).parameters)
     assert validator.is_valid(params) is valid
 
@@ -164,11 +177,17 @@ def test_registry_rejects_duplicates_and_unknown_names() -> None:
 
 
 # ----------------------------------------------------------------------------- state bounds
-@pytest.mark.parametrize(("action", "attr", "limit"), [
-    ("louder", "volume", "high"), ("quieter", "volume", "low"),
-    ("faster", "speech_rate", "high"), ("slower", "speech_rate", "low"),
-    ("pitch_higher", "pitch", "high"), ("pitch_lower", "pitch", "low"),
-])
+@pytest.mark.parametrize(
+    ("action", "attr", "limit"),
+    [
+        ("louder", "volume", "high"),
+        ("quieter", "volume", "low"),
+        ("faster", "speech_rate", "high"),
+        ("slower", "speech_rate", "low"),
+        ("pitch_higher", "pitch", "high"),
+        ("pitch_lower", "pitch", "low"),
+    ],
+)
 def test_adaptive_actions_stay_within_bounds(action: str, attr: str, limit: str) -> None:
     async def body(ctx: ActionContext) -> list[str]:
         values = []
@@ -189,10 +208,20 @@ def test_adaptive_actions_stay_within_bounds(action: str, attr: str, limit: str)
 
 @pytest.mark.parametrize("action", ADAPTIVE_ACTIONS)
 def test_each_adaptive_action_changes_state_as_defined_once(action: str) -> None:
-    starts = (ExpressiveState(volume="low", speech_rate="low", pitch="low", gesture_style="calm",
-                              movements=False, gaze=False),
-              ExpressiveState(volume="high", speech_rate="high", pitch="high", gesture_style="vivid",
-                              movements=True, gaze=True, gaze_strategy="stare"))
+    starts = (
+        ExpressiveState(
+            volume="low", speech_rate="low", pitch="low", gesture_style="calm", movements=False, gaze=False
+        ),
+        ExpressiveState(
+            volume="high",
+            speech_rate="high",
+            pitch="high",
+            gesture_style="vivid",
+            movements=True,
+            gaze=True,
+            gaze_strategy="stare",
+        ),
+    )
 
     async def body(ctx: ActionContext) -> list[ExpressiveState]:
         out = []
@@ -247,10 +276,18 @@ def test_ask_publishes_the_users_answer_at_its_times() -> None:
     messages, duration = drive(execute("ask", {"text": text}), user=user)
     end = round(events_of(messages, RobotSpeechFinished)[0][0], 6)
     assert events_of(messages, RobotSpeechStarted)[0][1].question is True
-    perception = [(round(m.time - end, 6), type(m.event).__name__) for m in messages
-                  if m.topic.startswith("perception/") and not isinstance(m.event, FaceFound | FaceLost)]
-    assert perception == [(0.5, "SpeechStarted"), (1.0, "GazeSample"), (2.0, "EmotionSample"),
-                          (3.0, "SpeechEnded"), (4.5, "SilenceDetected")]
+    perception = [
+        (round(m.time - end, 6), type(m.event).__name__)
+        for m in messages
+        if m.topic.startswith("perception/") and not isinstance(m.event, FaceFound | FaceLost)
+    ]
+    assert perception == [
+        (0.5, "SpeechStarted"),
+        (1.0, "GazeSample"),
+        (2.0, "EmotionSample"),
+        (3.0, "SpeechEnded"),
+        (4.5, "SilenceDetected"),
+    ]
     assert user.calls == [(text, ExpressiveState(), None)]
     assert all(m.topic.startswith("perception/sim/") for m in messages if m.topic.startswith("perception"))
 
@@ -269,7 +306,10 @@ def test_the_adaptive_action_since_the_last_answer_reaches_the_user() -> None:
 
     drive(body, user=user)
     assert [(p, s.volume, a) for p, s, a in user.calls] == [
-        ("Q1?", "normal", None), ("Q2?", "high", "louder"), ("Q3?", "high", None)]
+        ("Q1?", "normal", None),
+        ("Q2?", "high", "louder"),
+        ("Q3?", "high", None),
+    ]
 
 
 def test_a_new_question_cancels_the_unfinished_answer_and_shutdown_cancels_all() -> None:
@@ -301,8 +341,9 @@ def test_the_robot_knows_nothing_of_the_user_who_perceives_it_on_the_bus() -> No
         await get_action("ask").execute(ctx, {"text": "Q1?"})
 
     drive(body, user=user)
-    assert user.calls == [("Q1?", ExpressiveState(gaze_strategy="stare", pitch="low", volume="high"),
-                           "louder")]
+    assert user.calls == [
+        ("Q1?", ExpressiveState(gaze_strategy="stare", pitch="low", volume="high"), "louder")
+    ]
 
 
 def test_the_simulated_user_judges_decisions_through_the_episode() -> None:
@@ -315,9 +356,10 @@ def test_the_simulated_user_judges_decisions_through_the_episode() -> None:
         episode.decided(episode.context(ExpressiveState()), Decision(action=action))
     scored = episode.observed(RoundObservation(emotions={"happy": 1.0}))
     assert [(r.decision.action, r.feedback.label if r.feedback else None) for r in scored] == [
-        ("louder", "good"), ("quieter", "bad")]
+        ("louder", "good"),
+        ("quieter", "bad"),
+    ]
     assert all(r.feedback is not None and r.feedback.reward == pytest.approx(5.5 - 4.0) for r in scored)
-
 
 
 def test_gaze_strategy_and_look_at() -> None:

@@ -42,16 +42,18 @@ def study(tmp_path: Path) -> tuple[Path, Path]:
 
 def check_log(log: Path) -> None:
     messages = read_log(log)
-    gestures = [m.event.params for m in messages
-                if isinstance(m.event, ActionExecuted) and m.event.name == "gesture"]
+    gestures = [
+        m.event.params for m in messages if isinstance(m.event, ActionExecuted) and m.event.name == "gesture"
+    ]
     assert gestures[0] == {"name": "wave_left", "style": "normal"}
     said = [m.event.text for m in messages if isinstance(m.event, RobotSpeechStarted)]
     assert said[0] == "Hello, nice to meet you!"
     assert [m.event.status for m in messages if isinstance(m.event, ActivityFinished)] == ["completed"]
 
 
-def test_custom_action_from_a_file(study: tuple[Path, Path], tmp_path: Path,
-                                   capsys: pytest.CaptureFixture[str]) -> None:
+def test_custom_action_from_a_file(
+    study: tuple[Path, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     module, script = study
     assert "wave" not in ACTIONS
     # without --actions the script does not validate: the action is unknown
@@ -60,8 +62,22 @@ def test_custom_action_from_a_file(study: tuple[Path, Path], tmp_path: Path,
     assert f"{script}:4:9: unknown action 'wave'" in out.out + out.err
     log = tmp_path / "wave.jsonl"
     try:
-        assert main(["run", str(script), "--actions", str(module), "--decision", "random", "--log", str(log),
-                     "-q"]) == 0
+        assert (
+            main(
+                [
+                    "run",
+                    str(script),
+                    "--actions",
+                    str(module),
+                    "--decision",
+                    "random",
+                    "--log",
+                    str(log),
+                    "-q",
+                ]
+            )
+            == 0
+        )
         check_log(log)
         capsys.readouterr()
         assert main(["actions", "--actions", str(module), "--json"]) == 0
@@ -97,13 +113,15 @@ def _install(pkg: Path, site: Path) -> str:
     (site / "my_hri_actions" / "__init__.py").write_text(doc_block("python"), encoding="utf-8")
     info = site / "my_hri_actions-0.1.0.dist-info"
     info.mkdir(exist_ok=True)
-    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: my-hri-actions\nVersion: 0.1.0\n",
-                                   encoding="utf-8")
+    (info / "METADATA").write_text(
+        "Metadata-Version: 2.1\nName: my-hri-actions\nVersion: 0.1.0\n", encoding="utf-8"
+    )
     toml = doc_block("toml")
     group = re.search(r'\[project\.entry-points\."adaptive_hri\.actions"\]\n(.*?)(?:\n\[|\Z)', toml, re.S)
     assert group is not None
-    (info / "entry_points.txt").write_text("[adaptive_hri.actions]\n" + group.group(1).replace('"', ""),
-                                           encoding="utf-8")
+    (info / "entry_points.txt").write_text(
+        "[adaptive_hri.actions]\n" + group.group(1).replace('"', ""), encoding="utf-8"
+    )
     return "dist-info"
 
 
@@ -123,8 +141,14 @@ def test_custom_action_from_an_installed_package(tmp_path: Path) -> None:
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(site), str(REPO_ROOT)]))
 
     def hri(*args: str) -> subprocess.CompletedProcess[str]:
-        return subprocess.run([sys.executable, "-m", "framework.cli.main", *args], cwd=tmp_path, env=env,
-                              capture_output=True, text=True, timeout=120)
+        return subprocess.run(
+            [sys.executable, "-m", "framework.cli.main", *args],
+            cwd=tmp_path,
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
 
     listed = hri("actions", "--json")
     assert listed.returncode == 0, listed.stderr
@@ -138,36 +162,73 @@ def test_custom_action_from_an_installed_package(tmp_path: Path) -> None:
 
 def test_an_exception_in_a_custom_action_is_one_line_naming_the_step_and_the_action(tmp_path: Path) -> None:
     module = tmp_path / "boom.py"
-    module.write_text("from actions import Action, register_action\n\n"
-                      "@register_action\nclass Boom(Action):\n    name = 'boom'\n\n"
-                      "    async def execute(self, ctx, params):\n"
-                      "        raise RuntimeError('the arm is stuck')\n",
-                      encoding="utf-8")
+    module.write_text(
+        "from actions import Action, register_action\n\n"
+        "@register_action\nclass Boom(Action):\n    name = 'boom'\n\n"
+        "    async def execute(self, ctx, params):\n"
+        "        raise RuntimeError('the arm is stuck')\n",
+        encoding="utf-8",
+    )
     script = tmp_path / "s.yaml"
     script.write_text('version: "1"\nname: s\nsteps:\n  - say: hi\n  - do: boom\n', encoding="utf-8")
 
     def run(*extra: str) -> subprocess.CompletedProcess[str]:
-        return subprocess.run([sys.executable, "-m", "framework.cli.main", *extra, "run", str(script),
-                               "--actions", str(module), "--decision", "random", "-q"],
-                              capture_output=True, text=True, timeout=120, cwd=REPO_ROOT, check=False)
+        return subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "framework.cli.main",
+                *extra,
+                "run",
+                str(script),
+                "--actions",
+                str(module),
+                "--decision",
+                "random",
+                "-q",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=120,
+            cwd=REPO_ROOT,
+            check=False,
+        )
 
     plain = run()
     assert plain.returncode == 1
-    assert plain.stderr.splitlines() == [f"error: talk 1 failed: {script}:5:5: do step failed: "
-                                         "action 'boom' raised RuntimeError: the arm is stuck"]
+    assert plain.stderr.splitlines() == [
+        f"error: talk 1 failed: {script}:5:5: do step failed: "
+        "action 'boom' raised RuntimeError: the arm is stuck"
+    ]
     for flag in ("-v", "--debug"):  # the traceback, on request
-        assert 'raise RuntimeError(\'the arm is stuck\')' in run(flag).stderr, flag
+        assert "raise RuntimeError('the arm is stuck')" in run(flag).stderr, flag
 
 
 @pytest.mark.parametrize("imports", ["actions", "framework.interaction.action"])
 def test_a_duplicate_action_name_from_an_actions_file_names_the_file(tmp_path: Path, imports: str) -> None:
     module = tmp_path / "dup.py"
-    module.write_text(f"from {imports} import Action, register_action\n\n"
-                      "@register_action\nclass Say(Action):\n    name = 'say'\n\n"
-                      "    async def execute(self, ctx, params):\n        return None\n", encoding="utf-8")
-    out = subprocess.run([sys.executable, "-m", "framework.cli.main", "validate", "--actions", str(module),
-                          str(ACTIVITY_SCRIPTS / "quiz.yaml")],
-                         capture_output=True, text=True, timeout=120, cwd=REPO_ROOT, check=False)
+    module.write_text(
+        f"from {imports} import Action, register_action\n\n"
+        "@register_action\nclass Say(Action):\n    name = 'say'\n\n"
+        "    async def execute(self, ctx, params):\n        return None\n",
+        encoding="utf-8",
+    )
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "framework.cli.main",
+            "validate",
+            "--actions",
+            str(module),
+            str(ACTIVITY_SCRIPTS / "quiz.yaml"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=REPO_ROOT,
+        check=False,
+    )
     assert out.returncode == 2 and "Traceback" not in out.stderr
     [line] = out.stderr.splitlines()
     assert "action 'say'" in line and "already registered" in line and str(module) in line, line

@@ -27,26 +27,51 @@ def problems(exc: ValidationError) -> list[str]:
     return [str(p) for p in exc.problems]
 
 
-@pytest.mark.parametrize("text,line,col,fragment", [
-    ("rule a priority 10:\n    all(sample & pos_after >= 0.5\n    then label good\n", 3, 5, "expected ')'"),
-    ("rule a priority ten:\n    all(sample) then label good\n", 1, 17, "integer priority"),
-    ("rule a priority 10:\n    all(sample) then label great\n", 2, 28, "expected a label"),
-    ("rule a priority 10:\n    all(sample) then shout x\n", 2, 22, "'emit' or 'label'"),
-    ("rule a priority 10:\n    all(sample & pos_after >= 0.5 $)\n", 2, 35, "unexpected character"),
-    ("rule a priority 10:\n  all(sample & volume == lound) then label bad\n", 2, 16,
-     "volume cannot be 'lound'"),
-    ("rule a priority 10:\n  all(sample & happyness > 0.5) then label bad\n", 2, 16, "no field 'happyness'"),
-    ("rule a priority 10:\n  all(sample & volume > 2) then label bad\n", 2, 16, "category"),
-    ("rule a priority 10:\n  all(sample & pos_after == high) then label bad\n", 2, 16, "is a number"),
-    ("rule a priority 10:\n  all(engaged) then label bad\n", 2, 7, "nor emitted by any rule"),
-    ("rule a priority 10: all(sample) then emit x\nrule b priority 10: all(x) then label bad\n", 2, 25,
-     "earlier levels"),
-    ("rule a priority 10: all(sample) then label bad\n"
-     "rule a priority 11: all(sample) then label good\n", 2, 1,
-     "duplicate rule name"),
-    ("rule a priority 10: all(sample) then emit x\n", 1, 1, "no rule concludes a label"),
-    ("rule a priority 10: all(none(sample)) then label bad\n", 1, 1, "at least one fact"),
-])
+@pytest.mark.parametrize(
+    "text,line,col,fragment",
+    [
+        (
+            "rule a priority 10:\n    all(sample & pos_after >= 0.5\n    then label good\n",
+            3,
+            5,
+            "expected ')'",
+        ),
+        ("rule a priority ten:\n    all(sample) then label good\n", 1, 17, "integer priority"),
+        ("rule a priority 10:\n    all(sample) then label great\n", 2, 28, "expected a label"),
+        ("rule a priority 10:\n    all(sample) then shout x\n", 2, 22, "'emit' or 'label'"),
+        ("rule a priority 10:\n    all(sample & pos_after >= 0.5 $)\n", 2, 35, "unexpected character"),
+        (
+            "rule a priority 10:\n  all(sample & volume == lound) then label bad\n",
+            2,
+            16,
+            "volume cannot be 'lound'",
+        ),
+        (
+            "rule a priority 10:\n  all(sample & happyness > 0.5) then label bad\n",
+            2,
+            16,
+            "no field 'happyness'",
+        ),
+        ("rule a priority 10:\n  all(sample & volume > 2) then label bad\n", 2, 16, "category"),
+        ("rule a priority 10:\n  all(sample & pos_after == high) then label bad\n", 2, 16, "is a number"),
+        ("rule a priority 10:\n  all(engaged) then label bad\n", 2, 7, "nor emitted by any rule"),
+        (
+            "rule a priority 10: all(sample) then emit x\nrule b priority 10: all(x) then label bad\n",
+            2,
+            25,
+            "earlier levels",
+        ),
+        (
+            "rule a priority 10: all(sample) then label bad\n"
+            "rule a priority 11: all(sample) then label good\n",
+            2,
+            1,
+            "duplicate rule name",
+        ),
+        ("rule a priority 10: all(sample) then emit x\n", 1, 1, "no rule concludes a label"),
+        ("rule a priority 10: all(none(sample)) then label bad\n", 1, 1, "at least one fact"),
+    ],
+)
 def test_rule_file_errors_have_positions(text: str, line: int, col: int, fragment: str) -> None:
     with pytest.raises(ValidationError) as info:
         parse_rules(text, "bad.rules")
@@ -74,14 +99,17 @@ def _persona_text() -> str:
     return (PERSONA_DIR / "talkative.yaml").read_text()
 
 
-@pytest.mark.parametrize("old,new,fragment", [
-    ("question_rate: 0.06", "question_rate: -1", "less than the minimum"),
-    ("  sigma: 0.35", "  sigmaa: 0.35", "unknown key 'sigmaa'"),
-    ("gesture: {level: vivid", "gesture: {level: sparkly", "is not one of"),
-    ("happy: 0.30", "happy: 0.50", "must sum to 1"),
-    ("pause_s: [0.3, 1.2]", "pause_s: [0.3, 2.5]", "shorter than speech.silence_s"),
-    ("version: 1", "version: 2", "version"),
-])
+@pytest.mark.parametrize(
+    "old,new,fragment",
+    [
+        ("question_rate: 0.06", "question_rate: -1", "less than the minimum"),
+        ("  sigma: 0.35", "  sigmaa: 0.35", "unknown key 'sigmaa'"),
+        ("gesture: {level: vivid", "gesture: {level: sparkly", "is not one of"),
+        ("happy: 0.30", "happy: 0.50", "must sum to 1"),
+        ("pause_s: [0.3, 1.2]", "pause_s: [0.3, 2.5]", "shorter than speech.silence_s"),
+        ("version: 1", "version: 2", "version"),
+    ],
+)
 def test_persona_errors_have_positions(tmp_path: Path, old: str, new: str, fragment: str) -> None:
     text = _persona_text()
     assert old in text
@@ -138,8 +166,12 @@ def test_more_than_1024_samples_on_one_engine() -> None:
     """durable_rules allows 1024 live sessions per ruleset; sessions are freed per sample."""
     eng = RuleEngine(parse_rules(GOOD, "g.rules"), "many")
     for i in range(1100):
-        eng.judge(RoundObservation(), ExpressiveState(), "nothing",
-                  RoundObservation(emotions={"happy": (i % 10) / 10 + 0.05, "neutral": 0.5}))
+        eng.judge(
+            RoundObservation(),
+            ExpressiveState(),
+            "nothing",
+            RoundObservation(emotions={"happy": (i % 10) / 10 + 0.05, "neutral": 0.5}),
+        )
     assert eng.samples == 1100
 
 

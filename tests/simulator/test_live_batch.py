@@ -13,8 +13,20 @@ from simulator.batch.talk import simulate_talk
 from simulator.user.persona_user import create_user
 from tests.support.paths import INTERVIEW
 
-ACTIONS = ["louder", "gesture_vivid", "nothing", "slower", "gaze_off", "pitch_higher",
-           "movements_off", "quieter", "gesture_calm", "faster", "gaze_on", "movements_on"]
+ACTIONS = [
+    "louder",
+    "gesture_vivid",
+    "nothing",
+    "slower",
+    "gaze_off",
+    "pitch_higher",
+    "movements_off",
+    "quieter",
+    "gesture_calm",
+    "faster",
+    "gaze_on",
+    "movements_on",
+]
 
 
 def _close(a: RoundObservation, b: RoundObservation) -> None:
@@ -33,9 +45,18 @@ def _close(a: RoundObservation, b: RoundObservation) -> None:
 def test_live_run_equals_batch_simulation(seed: int, strategy: str, persona: str) -> None:
     if not INTERVIEW.exists():
         pytest.skip("job interview script not available")
-    live = run_session(SessionConfig(script=INTERVIEW, seed=seed, decision="fixed",
-                                     decision_options={"actions": ACTIONS}, talks=1, persona=persona,
-                                     gaze_strategy=strategy, transcript=False))
+    live = run_session(
+        SessionConfig(
+            script=INTERVIEW,
+            seed=seed,
+            decision="fixed",
+            decision_options={"actions": ACTIONS},
+            talks=1,
+            persona=persona,
+            gaze_strategy=strategy,
+            transcript=False,
+        )
+    )
     assert live.ok, live.talks[0].error
     talk = live.talks[0]
     assert len(talk.rounds) == 13 and len(talk.decisions) == 12

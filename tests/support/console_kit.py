@@ -34,13 +34,25 @@ DEADLINE_S = 60.0
 #: ``HRI_CONSOLE_SCREENSHOTS=docs/console`` makes the browser tests save the page there.
 SCREENSHOTS = os.environ.get("HRI_CONSOLE_SCREENSHOTS", "")
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
-CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                 "--disable-background-networking", "--disable-component-update", "--disable-sync",
-                 "--disable-dev-shm-usage"]
-needs_chromium = [pytest.mark.browser,
-                  pytest.mark.skipif(not Path(CHROMIUM).exists(),
-                                     reason="Debian's chromium is not installed (apt-get install chromium); "
-                                            "the console's browser tests drive it")]
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--disable-dev-shm-usage",
+]
+needs_chromium = [
+    pytest.mark.browser,
+    pytest.mark.skipif(
+        not Path(CHROMIUM).exists(),
+        reason="Debian's chromium is not installed (apt-get install chromium); "
+        "the console's browser tests drive it",
+    ),
+]
 
 
 class ScoringDecision(DecisionModule):
@@ -71,15 +83,24 @@ class ScoringDecision(DecisionModule):
     async def end_talk(self, talk: int) -> None:
         self.talks += 1
         if self.bus is not None:
-            await self.bus.publish(ModelAdapted(talk=talk, module=self.name, strategy="retrain",
-                                                samples=self.samples, added=12, compute_s=0.25))
+            await self.bus.publish(
+                ModelAdapted(
+                    talk=talk,
+                    module=self.name,
+                    strategy="retrain",
+                    samples=self.samples,
+                    added=12,
+                    compute_s=0.25,
+                )
+            )
 
 
 def recorded_run(path: Path, *, talks: int = 1, decision: str = ScoringDecision.name, seed: int = 0) -> Path:
     """A job interview on the virtual clock, logged to ``path`` (run in a thread of its own: the
     calling thread may have a loop running, e.g. playwright's)."""
-    cfg = SessionConfig(script=INTERVIEW, seed=seed, decision=decision, talks=talks, transcript=False,
-                        log=path)
+    cfg = SessionConfig(
+        script=INTERVIEW, seed=seed, decision=decision, talks=talks, transcript=False, log=path
+    )
     with ThreadPoolExecutor(1) as pool:
         result = pool.submit(run_session, cfg).result(DEADLINE_S)
     assert result.ok, [t.error for t in result.talks]
@@ -88,6 +109,7 @@ def recorded_run(path: Path, *, talks: int = 1, decision: str = ScoringDecision.
 
 def run(coro: Coroutine[Any, Any, T], timeout: float = DEADLINE_S) -> T:
     """Run an async test body on a fresh loop, bounded in time."""
+
     async def bounded() -> T:
         async with asyncio.timeout(timeout):
             return await coro
@@ -136,8 +158,9 @@ class WsClient:
                         self.control = payload
         return msg
 
-    async def until(self, predicate: Callable[[dict[str, Any]], bool],
-                    timeout: float = DEADLINE_S) -> dict[str, Any]:
+    async def until(
+        self, predicate: Callable[[dict[str, Any]], bool], timeout: float = DEADLINE_S
+    ) -> dict[str, Any]:
         """Read messages until one satisfies ``predicate``."""
         async with asyncio.timeout(timeout):
             while True:
@@ -179,8 +202,10 @@ class SessionThread:
 
     def __enter__(self) -> SessionThread:
         self._thread.start()
-        wait_until(lambda: self.console is not None and self.console.loop is not None or self.result.done(),
-                   "the console to start")
+        wait_until(
+            lambda: self.console is not None and self.console.loop is not None or self.result.done(),
+            "the console to start",
+        )
         return self
 
     @property
@@ -225,6 +250,7 @@ def screenshot(page: Any, name: str, selector: str | None = None) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     (page.locator(selector) if selector else page).screenshot(path=str(path))
     with Image.open(path) as im:
-        small = im.convert("RGB").quantize(colors=96, method=Image.Quantize.MEDIANCUT,
-                                           dither=Image.Dither.NONE)
+        small = im.convert("RGB").quantize(
+            colors=96, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE
+        )
     small.save(path, optimize=True)

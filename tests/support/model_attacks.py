@@ -63,6 +63,7 @@ def _set(i: int, value: str) -> Callable[[list[str]], list[str]]:
         vals = list(vals)
         vals[i] = value
         return vals
+
     return change
 
 
@@ -84,7 +85,7 @@ def _num_leaves(text: str, delta: int) -> str:
 def _non_utf8(text: str) -> bytes:
     raw = text.encode("ascii")
     at = raw.index(b"feature_names=") + len(b"feature_names=")
-    return raw[:at] + b"\xff" + raw[at + 1:]
+    return raw[:at] + b"\xff" + raw[at + 1 :]
 
 
 def _shared_child(text: str) -> str:
@@ -98,30 +99,49 @@ def _shared_child(text: str) -> str:
 #: name -> (what it does, edit of the model text). The first 8 broke LightGBM or lleaves
 #: before the validation (issue 11); each must now be refused with one line.
 LGBM_VARIANTS: dict[str, tuple[str, Callable[[str], str | bytes]]] = {
-    "left_child_loop": ("left_child=0: the root is its own child (LightGBM looped forever)",
-                        lambda t: edit_tree(t, 0, "left_child", _set(0, "0"))),
-    "child_out_of_range": ("a child index past the nodes (segfault)",
-                           lambda t: edit_tree(t, 0, "right_child", _set(1, "1000"))),
-    "num_class_7": ("num_class=7 for a 3-class model (segfault / heap corruption)",
-                    lambda t: _header(t, "num_class", "7")),
-    "num_leaves_larger": ("num_leaves larger than the arrays (abort / out-of-bounds read)",
-                          lambda t: _num_leaves(t, 5)),
-    "tree_sizes_wrong": ("tree_sizes that do not match the trees (abort)",
-                         lambda t: _tree_sizes(t, lambda s: [s[0] + 7] + s[1:])),
-    "leaf_out_of_range": ("a leaf index past the leaves (ran, reading out of bounds)",
-                          lambda t: edit_tree(t, 0, "left_child", _set(1, "-100"))),
-    "feature_out_of_range": ("a split on feature 500 of 38 (ran, reading out of bounds)",
-                             lambda t: edit_tree(t, 0, "split_feature", _set(0, "500"))),
+    "left_child_loop": (
+        "left_child=0: the root is its own child (LightGBM looped forever)",
+        lambda t: edit_tree(t, 0, "left_child", _set(0, "0")),
+    ),
+    "child_out_of_range": (
+        "a child index past the nodes (segfault)",
+        lambda t: edit_tree(t, 0, "right_child", _set(1, "1000")),
+    ),
+    "num_class_7": (
+        "num_class=7 for a 3-class model (segfault / heap corruption)",
+        lambda t: _header(t, "num_class", "7"),
+    ),
+    "num_leaves_larger": (
+        "num_leaves larger than the arrays (abort / out-of-bounds read)",
+        lambda t: _num_leaves(t, 5),
+    ),
+    "tree_sizes_wrong": (
+        "tree_sizes that do not match the trees (abort)",
+        lambda t: _tree_sizes(t, lambda s: [s[0] + 7] + s[1:]),
+    ),
+    "leaf_out_of_range": (
+        "a leaf index past the leaves (ran, reading out of bounds)",
+        lambda t: edit_tree(t, 0, "left_child", _set(1, "-100")),
+    ),
+    "feature_out_of_range": (
+        "a split on feature 500 of 38 (ran, reading out of bounds)",
+        lambda t: edit_tree(t, 0, "split_feature", _set(0, "500")),
+    ),
     "non_utf8_byte": ("a non-UTF-8 byte (UnicodeDecodeError)", _non_utf8),
-    "num_leaves_smaller": ("num_leaves smaller than the arrays",
-                           lambda t: _num_leaves(t, -2)),
-    "tree_sizes_past_end": ("a tree size past the end of the text",
-                            lambda t: _tree_sizes(t, lambda s: s[:-1] + [10**9])),
+    "num_leaves_smaller": ("num_leaves smaller than the arrays", lambda t: _num_leaves(t, -2)),
+    "tree_sizes_past_end": (
+        "a tree size past the end of the text",
+        lambda t: _tree_sizes(t, lambda s: s[:-1] + [10**9]),
+    ),
     "nan_threshold": ("a NaN threshold", lambda t: edit_tree(t, 0, "threshold", _set(0, "nan"))),
-    "categorical_split": ("a categorical decision type without categories (num_cat=0)",
-                          lambda t: edit_tree(t, 0, "decision_type", _set(0, "1"))),
-    "max_feature_idx_36": ("max_feature_idx=36: 37 inputs instead of 38",
-                           lambda t: _header(t, "max_feature_idx", "36")),
+    "categorical_split": (
+        "a categorical decision type without categories (num_cat=0)",
+        lambda t: edit_tree(t, 0, "decision_type", _set(0, "1")),
+    ),
+    "max_feature_idx_36": (
+        "max_feature_idx=36: 37 inputs instead of 38",
+        lambda t: _header(t, "max_feature_idx", "36"),
+    ),
     "shared_child": ("both children of the root are the same node", _shared_child),
 }
 
@@ -168,13 +188,20 @@ def run_isolated(code: str, *args: str, timeout: float = 120) -> dict[str, Any]:
     object as its last line. A crash, a hang (``timeout``) or no JSON fails the caller's test."""
     env = {**os.environ, "HRI_BACKGROUND_COMPILE": "0", "PYTHONPATH": str(REPO_ROOT)}
     try:
-        proc = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True,
-                              timeout=timeout, cwd=REPO_ROOT, env=env)
+        proc = subprocess.run(
+            [sys.executable, "-c", code, *args],
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            cwd=REPO_ROOT,
+            env=env,
+        )
     except subprocess.TimeoutExpired:
         raise AssertionError(f"the subprocess did not finish within {timeout} s (a hang)") from None
     if proc.returncode != 0:
-        raise AssertionError(f"the subprocess died with exit code {proc.returncode} (a crash?); "
-                             f"stderr: {proc.stderr[-2000:]}")
+        raise AssertionError(
+            f"the subprocess died with exit code {proc.returncode} (a crash?); stderr: {proc.stderr[-2000:]}"
+        )
     lines = proc.stdout.strip().splitlines()
     if not lines:
         raise AssertionError(f"the subprocess printed nothing; stderr: {proc.stderr[-2000:]}")

@@ -192,4 +192,3 @@ class Broker:
         if down_for:
             time.sleep(down_for)
         self.start()
-

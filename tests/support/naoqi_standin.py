@@ -33,14 +33,18 @@ from tests.support.paths import HRI, REPO_ROOT
 
 os.environ.setdefault("QI_LOG_LEVEL", "error")
 if not qi_supported_here():
-    pytest.skip(f"the 'qi' package (LibQi Python bindings) has no wheel for this platform; it exists for "
-                f"{QI_PLATFORMS} only", allow_module_level=True)
+    pytest.skip(
+        f"the 'qi' package (LibQi Python bindings) has no wheel for this platform; it exists for "
+        f"{QI_PLATFORMS} only",
+        allow_module_level=True,
+    )
 try:
     import qi  # noqa: F401 - the point of this block
 except ImportError as exc:
-    raise ImportError("the 'qi' package is not installed, but this platform has a wheel: install the test "
-                      "dependencies with: pip install -e '.[test,pepper]' (the README's test command)"
-                      ) from exc
+    raise ImportError(
+        "the 'qi' package is not installed, but this platform has a wheel: install the test "
+        "dependencies with: pip install -e '.[test,pepper]' (the README's test command)"
+    ) from exc
 
 from framework.core.bus import EventBus  # noqa: E402
 from framework.core.clock import WallClock  # noqa: E402
@@ -106,8 +110,10 @@ class Env:
 
     async def wait_event(self, cls: type[E], timeout_s: float = DEADLINE_S, **fields: Any) -> E:
         """The first event of type ``cls`` whose ``fields`` have the given values."""
-        m = await self.wait_for(lambda m: isinstance(m.event, cls)
-                                and all(getattr(m.event, k) == v for k, v in fields.items()), timeout_s)
+        m = await self.wait_for(
+            lambda m: isinstance(m.event, cls) and all(getattr(m.event, k) == v for k, v in fields.items()),
+            timeout_s,
+        )
         assert isinstance(m.event, cls)
         return m.event
 
@@ -131,9 +137,14 @@ async def close(env: Env) -> None:
     await env.bus.stop()
 
 
-def with_robot(standin: StandInRobot, body: Callable[[Env], Awaitable[None]],
-               config: NaoqiConfig | None = None, timeout_s: float = 90.0) -> None:
+def with_robot(
+    standin: StandInRobot,
+    body: Callable[[Env], Awaitable[None]],
+    config: NaoqiConfig | None = None,
+    timeout_s: float = 90.0,
+) -> None:
     """Connect, run ``body(env)``, always shut down."""
+
     async def main() -> None:
         env = await connect(standin, config)
         try:
@@ -144,11 +155,13 @@ def with_robot(standin: StandInRobot, body: Callable[[Env], Awaitable[None]],
     run(main(), timeout_s)
 
 
-async def wait_for_call(standin: StandInRobot, service: str, method: str, count: int = 1,
-                        timeout_s: float = DEADLINE_S) -> None:
+async def wait_for_call(
+    standin: StandInRobot, service: str, method: str, count: int = 1, timeout_s: float = DEADLINE_S
+) -> None:
     """Until the stand-in recorded ``service.method`` ``count`` times (without blocking the loop)."""
-    assert await asyncio.to_thread(standin.wait_for_call, service, method, timeout_s, count), \
+    assert await asyncio.to_thread(standin.wait_for_call, service, method, timeout_s, count), (
         f"{service}.{method} was not called {count} time(s) within {timeout_s} s"
+    )
 
 
 # --------------------------------------------------------------------------- processes
@@ -186,9 +199,14 @@ class ServeProcess:
 
 def spawn_serve(*args: str, env: dict[str, str] | None = None) -> ServeProcess:
     """Start ``hri robot serve --listen tcp://127.0.0.1:0 ARGS`` and wait for its ready line."""
-    proc = subprocess.Popen([*HRI, "robot", "serve", "--listen", "tcp://127.0.0.1:0", *args],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO_ROOT,
-                            env=env)
+    proc = subprocess.Popen(
+        [*HRI, "robot", "serve", "--listen", "tcp://127.0.0.1:0", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=REPO_ROOT,
+        env=env,
+    )
     assert proc.stdout is not None
     try:
         line = read_line(proc.stdout, 60.0)
@@ -201,4 +219,3 @@ def spawn_serve(*args: str, env: dict[str, str] | None = None) -> ServeProcess:
         _, err = proc.communicate(timeout=DEADLINE_S)
         raise AssertionError(f"hri robot serve did not start: {line!r} {err!r}")
     return ServeProcess(proc, f"naoqi+tcp://{m.group(1)}", line)
-

@@ -48,34 +48,71 @@ def ensure_builtin_actions() -> None:
     except ImportError:  # pragma: no cover
         pass
 
-    def make(name: str, params: dict[str, Any], body: Callable[[ActionContext, dict[str, Any]], Any],
-             adaptive: bool = False) -> None:
+    def make(
+        name: str,
+        params: dict[str, Any],
+        body: Callable[[ActionContext, dict[str, Any]], Any],
+        adaptive: bool = False,
+    ) -> None:
         if name in ACTIONS:
             return
 
         async def execute(self: Action, ctx: ActionContext, p: dict[str, Any]) -> Any:
             return await body(ctx, p)
 
-        cls = type(f"Stub_{name}", (Action,), {"name": name, "parameters": params, "adaptive": adaptive,
-                                               "execute": execute})
+        cls = type(
+            f"Stub_{name}",
+            (Action,),
+            {"name": name, "parameters": params, "adaptive": adaptive, "execute": execute},
+        )
         register_action(cls)
 
-    text = {"type": "object", "properties": {"text": {"type": "string"}}, "required": ["text"],
-            "additionalProperties": False}
+    text = {
+        "type": "object",
+        "properties": {"text": {"type": "string"}},
+        "required": ["text"],
+        "additionalProperties": False,
+    }
     make("say", text, lambda c, p: c.robot.say(p["text"]))
     make("ask", text, lambda c, p: c.robot.say(p["text"], question=True))
-    make("wait", {"type": "object", "properties": {"seconds": {"type": "number", "minimum": 0}},
-                  "required": ["seconds"], "additionalProperties": False},
-         lambda c, p: c.clock.sleep(float(p["seconds"])))
-    make("gesture", {"type": "object", "properties": {"name": {"type": "string"}}, "required": ["name"],
-                     "additionalProperties": False}, lambda c, p: c.robot.gesture(p["name"]))
+    make(
+        "wait",
+        {
+            "type": "object",
+            "properties": {"seconds": {"type": "number", "minimum": 0}},
+            "required": ["seconds"],
+            "additionalProperties": False,
+        },
+        lambda c, p: c.clock.sleep(float(p["seconds"])),
+    )
+    make(
+        "gesture",
+        {
+            "type": "object",
+            "properties": {"name": {"type": "string"}},
+            "required": ["name"],
+            "additionalProperties": False,
+        },
+        lambda c, p: c.robot.gesture(p["name"]),
+    )
     for a in ADAPTIVE_ACTIONS:
-        make(a, {"type": "object", "properties": {}, "additionalProperties": False},
-             lambda c, p, a=a: c.robot.apply_adaptive(a), adaptive=True)  # type: ignore[misc]
+        make(
+            a,
+            {"type": "object", "properties": {}, "additionalProperties": False},
+            lambda c, p, a=a: c.robot.apply_adaptive(a),
+            adaptive=True,
+        )  # type: ignore[misc]
 
 
-def answer(duration: float = 5.0, *, emotion: str = "neutral", gaze: str = "contact",
-           question: str | None = None, silence: bool = True, samples: int = 4) -> TimedEvents:
+def answer(
+    duration: float = 5.0,
+    *,
+    emotion: str = "neutral",
+    gaze: str = "contact",
+    question: str | None = None,
+    silence: bool = True,
+    samples: int = 4,
+) -> TimedEvents:
     """A scripted answer: speech, ``samples`` emotion+gaze samples, optional question, silence."""
     ev: TimedEvents = [(0.2, SpeechStarted())]
     for i in range(samples):
@@ -172,10 +209,16 @@ class RecordingDecision(DecisionModule):
 
 
 # --------------------------------------------------------------------------- running a script
-def run(script_path: Path | str, robot: ScriptedRobot | None = None, *,
-        decision: DecisionModule | None = None, events: Sequence[tuple[float, Event]] = (),
-        variables: dict[str, Any] | None = None, stop_at: float | None = None,
-        operator: OperatorHooks | None = None) -> tuple[TalkResult, ScriptedRobot, list[Message]]:
+def run(
+    script_path: Path | str,
+    robot: ScriptedRobot | None = None,
+    *,
+    decision: DecisionModule | None = None,
+    events: Sequence[tuple[float, Event]] = (),
+    variables: dict[str, Any] | None = None,
+    stop_at: float | None = None,
+    operator: OperatorHooks | None = None,
+) -> tuple[TalkResult, ScriptedRobot, list[Message]]:
     """Run a script on the scripted robot in virtual time; ``events`` are published at their times."""
     ensure_builtin_actions()
     script = load_script(script_path)
@@ -187,8 +230,16 @@ def run(script_path: Path | str, robot: ScriptedRobot | None = None, *,
         await bus.start()
         await robot.setup(bus, clock)
         log = bus.subscribe("#", maxsize=100_000)
-        planner = Planner(script, bus=bus, clock=clock, robot=robot, decision=decision, variables=variables,
-                          judge=happier_is_good, operator=operator)
+        planner = Planner(
+            script,
+            bus=bus,
+            clock=clock,
+            robot=robot,
+            decision=decision,
+            variables=variables,
+            judge=happier_is_good,
+            operator=operator,
+        )
 
         async def extra() -> None:
             for t, ev in sorted(events, key=lambda x: x[0]):

@@ -33,8 +33,22 @@ from framework.learning.user_models.paper import (
 )
 
 __all__ = [
-    "USER_MODELS", "UserModel", "make_user_model", "register_user_model", "encode_labels",
-    "save_model", "load_model", "read_header", "LoadedModel", "OUTLIER_METHODS", "remove_outliers",
-    "DecisionTreeModel", "RandomForestModel", "AdaBoostModel", "LightGBMModel", "KNNModel",
-    "RandomModel", "OneRuleModel",
+    "USER_MODELS",
+    "UserModel",
+    "make_user_model",
+    "register_user_model",
+    "encode_labels",
+    "save_model",
+    "load_model",
+    "read_header",
+    "LoadedModel",
+    "OUTLIER_METHODS",
+    "remove_outliers",
+    "DecisionTreeModel",
+    "RandomForestModel",
+    "AdaBoostModel",
+    "LightGBMModel",
+    "KNNModel",
+    "RandomModel",
+    "OneRuleModel",
 ]

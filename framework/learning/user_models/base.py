@@ -61,8 +61,10 @@ def as_inputs(X: Any, n_features: int | None = N_INPUTS) -> np.ndarray:
     if arr.ndim != 2:
         raise ValueError(f"inputs must be two-dimensional, got shape {arr.shape}")
     if n_features is not None and arr.shape[1] != n_features:
-        raise ValueError(f"inputs have {arr.shape[1]} columns, expected {n_features} "
-                         f"(the model inputs: 37 state columns + action)")
+        raise ValueError(
+            f"inputs have {arr.shape[1]} columns, expected {n_features} "
+            f"(the model inputs: 37 state columns + action)"
+        )
     return arr
 
 
@@ -132,8 +134,11 @@ class UserModel(Plugin, ClassifierMixin, BaseEstimator):  # type: ignore[misc]  
         """The fitted state for the ``hri-state`` format: every attribute that is not a
         hyper-parameter (``classes_`` is implied by the labels)."""
         params = set(self.get_params(deep=False))
-        return {k: v for k, v in vars(self).items()
-                if k not in params and k != "classes_" and not k.startswith("__")}
+        return {
+            k: v
+            for k, v in vars(self).items()
+            if k not in params and k != "classes_" and not k.startswith("__")
+        }
 
     @classmethod
     def _from_state(cls, params: dict[str, Any], state: dict[str, Any], n_features: int) -> UserModel:
@@ -162,9 +167,13 @@ class UserModel(Plugin, ClassifierMixin, BaseEstimator):  # type: ignore[misc]  
 
 #: Hyper-parameters that size work (threads, trees, leaves): bounds for values read from a
 #: model file, so that a crafted file cannot make adaptation start a million threads.
-PARAM_BOUNDS: dict[str, tuple[int, int]] = {"n_jobs": (-1, 256), "n_estimators": (1, 100_000),
-                                            "num_leaves": (2, 131_072), "n_neighbors": (1, 1_000_000),
-                                            "n_bins": (1, 100_000)}
+PARAM_BOUNDS: dict[str, tuple[int, int]] = {
+    "n_jobs": (-1, 256),
+    "n_estimators": (1, 100_000),
+    "num_leaves": (2, 131_072),
+    "n_neighbors": (1, 1_000_000),
+    "n_bins": (1, 100_000),
+}
 
 
 def check_params(cls: type[UserModel], params: dict[str, Any]) -> None:
@@ -177,8 +186,9 @@ def check_params(cls: type[UserModel], params: dict[str, Any]) -> None:
         if key in params:
             v = params[key]
             if isinstance(v, bool) or not isinstance(v, int | np.integer) or not lo <= int(v) <= hi:
-                raise ValueError(f"{cls.name}: parameter {key} = {str(v)[:40]} is not an integer in "
-                                 f"{lo}..{hi}")
+                raise ValueError(
+                    f"{cls.name}: parameter {key} = {str(v)[:40]} is not an integer in {lo}..{hi}"
+                )
 
 
 def checked_proba(proba: Any, n_rows: int, who: str = "user model") -> np.ndarray:
@@ -187,14 +197,17 @@ def checked_proba(proba: Any, n_rows: int, who: str = "user model") -> np.ndarra
     a decision (defence in depth behind the model-file checks)."""
     arr = np.asarray(proba)
     if arr.shape != (n_rows, N_LABELS):
-        raise ValueError(f"{who} returned probabilities of shape {arr.shape}, expected "
-                         f"({n_rows}, {N_LABELS})")
+        raise ValueError(
+            f"{who} returned probabilities of shape {arr.shape}, expected ({n_rows}, {N_LABELS})"
+        )
     if arr.dtype.kind != "f" or not np.all(np.isfinite(arr)):
         raise ValueError(f"{who} returned probabilities that are not finite numbers")
-    if arr.size and (arr.min() < -1e-9 or arr.max() > 1 + 1e-9
-                     or np.max(np.abs(arr.sum(axis=1) - 1.0)) > 1e-6):
-        raise ValueError(f"{who} returned values that are not probabilities (outside [0, 1] or rows "
-                         "not summing to 1)")
+    if arr.size and (
+        arr.min() < -1e-9 or arr.max() > 1 + 1e-9 or np.max(np.abs(arr.sum(axis=1) - 1.0)) > 1e-6
+    ):
+        raise ValueError(
+            f"{who} returned values that are not probabilities (outside [0, 1] or rows not summing to 1)"
+        )
     return arr
 
 

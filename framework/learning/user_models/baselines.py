@@ -81,11 +81,18 @@ class OneRuleModel(UserModel):
         feature = getattr(model, "feature_", None)
         edges = np.asarray(getattr(model, "edges_", None))
         table = np.asarray(getattr(model, "table_", None))
-        if isinstance(feature, bool) or not isinstance(feature, int | np.integer) \
-                or not 0 <= int(feature) < n_features:
+        if (
+            isinstance(feature, bool)
+            or not isinstance(feature, int | np.integer)
+            or not 0 <= int(feature) < n_features
+        ):
             raise ValueError(f"one_rule: feature_ {feature!r} is not an input column index")
-        if edges.ndim != 1 or edges.dtype.kind != "f" or not np.all(np.isfinite(edges)) \
-                or np.any(np.diff(edges) < 0):
+        if (
+            edges.ndim != 1
+            or edges.dtype.kind != "f"
+            or not np.all(np.isfinite(edges))
+            or np.any(np.diff(edges) < 0)
+        ):
             raise ValueError("one_rule: edges_ must be sorted finite numbers")
         if table.shape != (edges.shape[0] + 1, N_LABELS) or table.dtype.kind != "f":
             raise ValueError(f"one_rule: table_ must have shape ({edges.shape[0] + 1}, {N_LABELS})")

@@ -73,7 +73,8 @@ _CODEGEN_LOCK = threading.Lock()
 #: object code, as long as the entry's files are unchanged (size and mtime); otherwise the
 #: entry is checked again. Weak: it dies with the booster.
 _LOADED: weakref.WeakKeyDictionary[
-    Any, tuple[tuple[str, CompileOptions], tuple[int, ...], CompiledLightGBM]] = weakref.WeakKeyDictionary()
+    Any, tuple[tuple[str, CompileOptions], tuple[int, ...], CompiledLightGBM]
+] = weakref.WeakKeyDictionary()
 
 
 def _entry_stamp(compiled: CompiledLightGBM) -> tuple[int, ...] | None:
@@ -134,8 +135,12 @@ def _host_cpu() -> str:
 def cache_key(model_text: str, options: CompileOptions) -> str:
     """SHA-256 over the model text, lleaves/llvmlite versions, options and host CPU."""
     h = hashlib.sha256(model_text.encode("utf-8"))
-    extra = {"versions": _versions(), "options": asdict(options), "cpu": _host_cpu(),
-             "codegen": "raw-sequential-v1"}
+    extra = {
+        "versions": _versions(),
+        "options": asdict(options),
+        "cpu": _host_cpu(),
+        "codegen": "raw-sequential-v1",
+    }
     h.update(json.dumps(extra, sort_keys=True).encode("utf-8"))
     return h.hexdigest()
 
@@ -146,7 +151,8 @@ _INIT_NEW = (
     "    res_idx = builder.mul(lconst(forest.n_classes), loop_iter_reg)\n"
     "    results = ([builder.load(builder.gep(out_arr, (builder.add(res_idx, lconst(c)),)))\n"
     "                for c in range(forest.n_classes)] if instr_block_idx > 0 else\n"
-    "               [get_fdtype_const(0.0, use_fp64) for _ in range(forest.n_classes)])\n")
+    "               [get_fdtype_const(0.0, use_fp64) for _ in range(forest.n_classes)])\n"
+)
 _ADD = "    if instr_block_idx > 0:\n        results = [\n"
 _ADD_NEW = "    if False:  # the running sum was carried in\n        results = [\n"
 
@@ -164,8 +170,15 @@ def _sequential_blocks() -> Any:
     if src.count(_INIT) != 1 or src.count(_ADD) != 1:
         return None
     namespace: dict[str, Any] = {}
-    exec(compile(src.replace(_INIT, _INIT_NEW).replace(_ADD, _ADD_NEW),  # noqa: S102
-                 codegen.__file__, "exec"), codegen.__dict__, namespace)
+    exec(
+        compile(
+            src.replace(_INIT, _INIT_NEW).replace(_ADD, _ADD_NEW),  # noqa: S102
+            codegen.__file__,
+            "exec",
+        ),
+        codegen.__dict__,
+        namespace,
+    )
     return namespace["_populate_instruction_block"]
 
 
@@ -197,8 +210,9 @@ def lightgbm_softmax(raw: np.ndarray) -> np.ndarray:
     if raw.shape[0] == 0:
         return raw.copy()
     shifted = raw - raw.max(axis=1, keepdims=True)
-    e = np.fromiter(map(math.exp, shifted.ravel().tolist()), dtype=np.float64,
-                    count=shifted.size).reshape(shifted.shape)
+    e = np.fromiter(map(math.exp, shifted.ravel().tolist()), dtype=np.float64, count=shifted.size).reshape(
+        shifted.shape
+    )
     total = e[:, 0].copy()
     for k in range(1, e.shape[1]):
         total += e[:, k]
@@ -215,8 +229,17 @@ class CompiledLightGBM:
 
     name = "lgbm"
 
-    def __init__(self, llm: Any, *, n_features: int, key: str, from_cache: bool, compile_s: float,
-                 options: CompileOptions, cache_path: Path | None) -> None:
+    def __init__(
+        self,
+        llm: Any,
+        *,
+        n_features: int,
+        key: str,
+        from_cache: bool,
+        compile_s: float,
+        options: CompileOptions,
+        cache_path: Path | None,
+    ) -> None:
         self._llm = llm  # keeps the execution engine (the machine code) alive
         self._fn = getattr(llm, "_c_entry_func", None)
         self.n_features_in_ = n_features
@@ -229,8 +252,15 @@ class CompiledLightGBM:
 
     # -- construction ---------------------------------------------------------------------
     @classmethod
-    def for_model(cls, model: Any, *, compile: bool = True, cache_dir: str | Path | None = None,
-                  options: CompileOptions | None = None, wait: bool = True) -> CompiledLightGBM | None:
+    def for_model(
+        cls,
+        model: Any,
+        *,
+        compile: bool = True,
+        cache_dir: str | Path | None = None,
+        options: CompileOptions | None = None,
+        wait: bool = True,
+    ) -> CompiledLightGBM | None:
         """The compiled version of a fitted LightGBM user model (anything with a ``booster_``).
 
         ``compile=False``: only from the cache (None if it is not cached). None as well when
@@ -242,21 +272,30 @@ class CompiledLightGBM:
         if not lleaves_available():
             log.warning("lleaves is not importable: LightGBM predicts with its own code")
             return None
-        memo_key = (str(cache_dir) if cache_dir is not None else str(compiled_cache_dir()),
-                    options or CompileOptions())
+        memo_key = (
+            str(cache_dir) if cache_dir is not None else str(compiled_cache_dir()),
+            options or CompileOptions(),
+        )
         known = _LOADED.get(booster)
         if known is not None and known[0] == memo_key and known[1] == _entry_stamp(known[2]):
             return known[2]
-        compiled = cls.from_model_text(str(booster.model_to_string()), booster=booster, compile=compile,
-                                       cache_dir=cache_dir, options=options, wait=wait)
+        compiled = cls.from_model_text(
+            str(booster.model_to_string()),
+            booster=booster,
+            compile=compile,
+            cache_dir=cache_dir,
+            options=options,
+            wait=wait,
+        )
         stamp = _entry_stamp(compiled) if compiled is not None and compiled.from_cache else None
         if compiled is not None and stamp is not None:
             _LOADED[booster] = (memo_key, stamp, compiled)
         return compiled
 
     @classmethod
-    def is_cached(cls, model: Any, *, cache_dir: str | Path | None = None,
-                  options: CompileOptions | None = None) -> bool:
+    def is_cached(
+        cls, model: Any, *, cache_dir: str | Path | None = None, options: CompileOptions | None = None
+    ) -> bool:
         """Whether a complete cache entry exists for this model (cheap check, no loading)."""
         if not lleaves_available() or getattr(model, "booster_", None) is None:
             return False
@@ -266,10 +305,16 @@ class CompiledLightGBM:
         return (folder / f"{key}.json").is_file() and (folder / f"{key}.o").is_file()
 
     @classmethod
-    def from_model_text(cls, model_text: str, *, booster: Any = None, compile: bool = True,
-                        cache_dir: str | Path | None = None,
-                        options: CompileOptions | None = None,
-                        wait: bool = True) -> CompiledLightGBM | None:
+    def from_model_text(
+        cls,
+        model_text: str,
+        *,
+        booster: Any = None,
+        compile: bool = True,
+        cache_dir: str | Path | None = None,
+        options: CompileOptions | None = None,
+        wait: bool = True,
+    ) -> CompiledLightGBM | None:
         """Compile (or load from the cache) a LightGBM model given as its text.
 
         Text that does not come with its ``booster`` is checked first
@@ -290,15 +335,23 @@ class CompiledLightGBM:
             return None
         booster = booster if booster is not None else lgb.Booster(model_str=model_text)
         if booster.num_model_per_iteration() != N_LABELS:
-            raise ValueError(f"expected a {N_LABELS}-class LightGBM model, got "
-                             f"{booster.num_model_per_iteration()} classes")
+            raise ValueError(
+                f"expected a {N_LABELS}-class LightGBM model, got {booster.num_model_per_iteration()} classes"
+            )
         n_features = int(booster.num_feature())
         probe = cls._probe_rows(booster, n_features)
         expected = np.asarray(booster.predict(probe, raw_score=True, num_threads=1))
         loaded = cls._load(model_text, obj, meta, opts, folder) if meta.is_file() else None
         if loaded is not None and cls._agrees(loaded, probe, expected):
-            return cls(loaded, n_features=n_features, key=key, from_cache=True, compile_s=0.0,
-                       options=opts, cache_path=obj)
+            return cls(
+                loaded,
+                n_features=n_features,
+                key=key,
+                from_cache=True,
+                compile_s=0.0,
+                options=opts,
+                cache_path=obj,
+            )
         if loaded is not None:
             log.warning("compiled model %s does not reproduce its booster: compiling again", obj)
         if not compile:
@@ -309,25 +362,48 @@ class CompiledLightGBM:
             if meta.is_file():  # someone else compiled it while we waited
                 loaded = cls._load(model_text, obj, meta, opts, folder)
                 if loaded is not None and cls._agrees(loaded, probe, expected):
-                    return cls(loaded, n_features=n_features, key=key, from_cache=True,
-                               compile_s=0.0, options=opts, cache_path=obj)
+                    return cls(
+                        loaded,
+                        n_features=n_features,
+                        key=key,
+                        from_cache=True,
+                        compile_s=0.0,
+                        options=opts,
+                        cache_path=obj,
+                    )
             meta.unlink(missing_ok=True)
             t0 = time.perf_counter()
             llm, exact_blocks = cls._compile(model_text, obj, opts, folder)
             compile_s = time.perf_counter() - t0
             if not cls._agrees(llm, probe, expected):
                 obj.unlink(missing_ok=True)
-                log.warning("lleaves' compiled model does not reproduce LightGBM's raw scores: "
-                            "LightGBM predicts with its own code")
+                log.warning(
+                    "lleaves' compiled model does not reproduce LightGBM's raw scores: "
+                    "LightGBM predicts with its own code"
+                )
                 return None
             data = obj.read_bytes()
-            info = {"key": key, "size": len(data), "sha256": hashlib.sha256(data).hexdigest(),
-                    "model_sha256": hashlib.sha256(model_text.encode("utf-8")).hexdigest(),
-                    "versions": _versions(), "options": asdict(opts), "compile_s": round(compile_s, 3),
-                    "sequential_blocks": exact_blocks, "trees": int(booster.num_trees())}
+            info = {
+                "key": key,
+                "size": len(data),
+                "sha256": hashlib.sha256(data).hexdigest(),
+                "model_sha256": hashlib.sha256(model_text.encode("utf-8")).hexdigest(),
+                "versions": _versions(),
+                "options": asdict(opts),
+                "compile_s": round(compile_s, 3),
+                "sequential_blocks": exact_blocks,
+                "trees": int(booster.num_trees()),
+            }
             atomic_write(meta, json.dumps(info, sort_keys=True, indent=1).encode("utf-8"))
-        return cls(llm, n_features=n_features, key=key, from_cache=False, compile_s=compile_s,
-                   options=opts, cache_path=obj)
+        return cls(
+            llm,
+            n_features=n_features,
+            key=key,
+            from_cache=False,
+            compile_s=compile_s,
+            options=opts,
+            cache_path=obj,
+        )
 
     @staticmethod
     def _lleaves_model(model_text: str, folder: Path) -> tuple[Any, Path]:
@@ -340,17 +416,20 @@ class CompiledLightGBM:
         return lleaves.Model(model_file=name), Path(name)
 
     @classmethod
-    def _compile(cls, model_text: str, obj: Path, opts: CompileOptions,
-                 folder: Path) -> tuple[Any, bool]:
+    def _compile(cls, model_text: str, obj: Path, opts: CompileOptions, folder: Path) -> tuple[Any, bool]:
         llm, text_path = cls._lleaves_model(model_text, folder)
         tmp_obj = folder / f".{obj.name}.{os.getpid()}.{threading.get_ident()}.tmp"
         tmp_obj.unlink(missing_ok=True)
         try:
             with _patched_codegen(opts.fblocksize > 0) as exact_blocks:
                 blocksize = opts.fblocksize if exact_blocks else 0
-                llm.compile(cache=str(tmp_obj), raw_score=True,
-                            fblocksize=blocksize or max(1, llm.num_trees()),
-                            fcodemodel=opts.fcodemodel, finline=opts.finline)
+                llm.compile(
+                    cache=str(tmp_obj),
+                    raw_score=True,
+                    fblocksize=blocksize or max(1, llm.num_trees()),
+                    fcodemodel=opts.fcodemodel,
+                    finline=opts.finline,
+                )
             os.replace(tmp_obj, obj)
         finally:
             tmp_obj.unlink(missing_ok=True)
@@ -358,8 +437,7 @@ class CompiledLightGBM:
         return llm, exact_blocks
 
     @classmethod
-    def _load(cls, model_text: str, obj: Path, meta: Path, opts: CompileOptions,
-              folder: Path) -> Any:
+    def _load(cls, model_text: str, obj: Path, meta: Path, opts: CompileOptions, folder: Path) -> Any:
         """The cached object code, or None if the entry is incomplete or corrupt."""
         try:
             info = json.loads(meta.read_text(encoding="utf-8"))
@@ -371,8 +449,7 @@ class CompiledLightGBM:
             return None
         llm, text_path = cls._lleaves_model(model_text, folder)
         try:
-            llm.compile(cache=str(obj), raw_score=True, fcodemodel=opts.fcodemodel,
-                        finline=opts.finline)
+            llm.compile(cache=str(obj), raw_score=True, fcodemodel=opts.fcodemodel, finline=opts.finline)
         except Exception as exc:  # noqa: BLE001 - LLVM refusing the object: recompile
             log.warning("compiled-model cache entry %s failed to load (%s): compiling again", obj, exc)
             return None
@@ -393,8 +470,9 @@ class CompiledLightGBM:
                     thresholds.append(float(node["threshold"]))
                     stack.extend((node["left_child"], node["right_child"]))
         pool = np.array(thresholds or [0.0])
-        pool = np.concatenate([pool, np.nextafter(pool, np.inf), np.nextafter(pool, -np.inf),
-                               [0.0, 1.0, -1.0]])
+        pool = np.concatenate(
+            [pool, np.nextafter(pool, np.inf), np.nextafter(pool, -np.inf), [0.0, 1.0, -1.0]]
+        )
         return rng.choice(pool, size=(256, n_features))
 
     @staticmethod
@@ -457,12 +535,25 @@ def compile_in_background(model_path: str | Path, *, min_trees: int = BACKGROUND
     folder = compiled_cache_dir()
     folder.mkdir(parents=True, exist_ok=True)
     log_path = folder / "background.log"
-    one_thread = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
-                                   "NUMBA_NUM_THREADS")}
+    one_thread = {
+        k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
+    }
     with log_path.open("ab") as logf:
-        subprocess.Popen([sys.executable, "-m", "framework.cli.main", "compile-model",
-                          str(Path(model_path).resolve()), "--background"],
-                         stdin=subprocess.DEVNULL, stdout=logf, stderr=logf, start_new_session=True,
-                         close_fds=True, env={**os.environ, **one_thread})
+        subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "framework.cli.main",
+                "compile-model",
+                str(Path(model_path).resolve()),
+                "--background",
+            ],
+            stdin=subprocess.DEVNULL,
+            stdout=logf,
+            stderr=logf,
+            start_new_session=True,
+            close_fds=True,
+            env={**os.environ, **one_thread},
+        )
     log.info("compiling %s in the background for faster decisions in later runs", model_path)
     return log_path

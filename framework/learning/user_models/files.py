@@ -103,9 +103,13 @@ def _payload(model: UserModel, path: Path) -> tuple[str, bytes]:
         try:
             return fmt, encode_model(model)
         except NotData as exc:
-            log.warning("%s: %s holds %s; saving it as a pickle, which loads only with --trust-model "
-                        "(give the model plain-data state, or _state/_from_state)", path,
-                        type(model).__name__, exc)
+            log.warning(
+                "%s: %s holds %s; saving it as a pickle, which loads only with --trust-model "
+                "(give the model plain-data state, or _state/_from_state)",
+                path,
+                type(model).__name__,
+                exc,
+            )
             fmt = "joblib"
     if fmt == "joblib":
         buf = io.BytesIO()
@@ -156,13 +160,17 @@ def _read(path: Path, *, payload: bool = True) -> tuple[int, dict[str, Any], byt
             version = next((v for v, m in MAGICS.items() if magic == m), None)
             if version is None:
                 if magic.startswith(_MAGIC_PREFIX):
-                    shown = magic[len(_MAGIC_PREFIX):].strip()[:12].decode("ascii", "replace")
-                    raise ModelFileError(f"{path}: model file format {shown!r} is not supported (this "
-                                         f"version of adaptive-hri reads formats "
-                                         f"{', '.join(map(str, MAGICS))}); upgrade adaptive-hri or "
-                                         "re-train the model with 'hri train'")
-                raise ModelFileError(f"{path}: not an adaptive-hri model file (expected it to start "
-                                     f"with {MAGIC.decode().strip()!r}; train one with 'hri train')")
+                    shown = magic[len(_MAGIC_PREFIX) :].strip()[:12].decode("ascii", "replace")
+                    raise ModelFileError(
+                        f"{path}: model file format {shown!r} is not supported (this "
+                        f"version of adaptive-hri reads formats "
+                        f"{', '.join(map(str, MAGICS))}); upgrade adaptive-hri or "
+                        "re-train the model with 'hri train'"
+                    )
+                raise ModelFileError(
+                    f"{path}: not an adaptive-hri model file (expected it to start "
+                    f"with {MAGIC.decode().strip()!r}; train one with 'hri train')"
+                )
             line = fh.readline(MAX_HEADER + 1)
             body = fh.read() if payload else b""
     except FileNotFoundError:
@@ -172,17 +180,17 @@ def _read(path: Path, *, payload: bool = True) -> tuple[int, dict[str, Any], byt
     except OSError as exc:
         raise ModelFileError(f"{path}: cannot read model file: {exc.strerror or exc}") from None
     if not line.endswith(b"\n"):
-        raise ModelFileError(f"{path}: truncated or corrupt model file (the JSON header line is "
-                             "incomplete)")
+        raise ModelFileError(f"{path}: truncated or corrupt model file (the JSON header line is incomplete)")
     try:
         header = json.loads(line)
     except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
-        raise ModelFileError(f"{path}: corrupt model file header (expected JSON: "
-                             f"{type(exc).__name__ if isinstance(exc, RecursionError) else exc})") from None
+        raise ModelFileError(
+            f"{path}: corrupt model file header (expected JSON: "
+            f"{type(exc).__name__ if isinstance(exc, RecursionError) else exc})"
+        ) from None
     if not isinstance(header, dict):
         raise ModelFileError(f"{path}: corrupt model file header (expected a JSON object)")
-    for key in ("schema_version", "model", "params", "payload_format", "payload_size",
-                "payload_sha256"):
+    for key in ("schema_version", "model", "params", "payload_format", "payload_size", "payload_sha256"):
         if key not in header:
             raise ModelFileError(f"{path}: corrupt model file header (missing {key!r})")
     if not isinstance(header["params"], dict) or not isinstance(header.get("metadata", {}), dict):
@@ -192,11 +200,16 @@ def _read(path: Path, *, payload: bool = True) -> tuple[int, dict[str, Any], byt
 
 def pickle_refusal(path: Path, version: int) -> str:
     """The one line that says why a pickled model file is refused and how to convert it."""
-    what = ("an old (format 1) pickled model file" if version == 1 else
-            "a pickled model file (a plugin model whose state is not plain data)")
-    return (f"{path}: {what}; loading a pickle can run arbitrary code, so it is refused. If you made "
-            f"this file yourself: hri convert-model {path} --out NEW.hrimodel --trust-model (or re-train "
-            "it with 'hri train'); or load it as it is with --trust-model")
+    what = (
+        "an old (format 1) pickled model file"
+        if version == 1
+        else "a pickled model file (a plugin model whose state is not plain data)"
+    )
+    return (
+        f"{path}: {what}; loading a pickle can run arbitrary code, so it is refused. If you made "
+        f"this file yourself: hri convert-model {path} --out NEW.hrimodel --trust-model (or re-train "
+        "it with 'hri train'); or load it as it is with --trust-model"
+    )
 
 
 def load_model(path: str | Path, *, trust: bool = False) -> LoadedModel:
@@ -209,32 +222,43 @@ def load_model(path: str | Path, *, trust: bool = False) -> LoadedModel:
     version, header, payload = _read(path)
     schema = header["schema_version"]
     if schema != FEATURE_SCHEMA_VERSION:
-        raise ModelFileError(f"{path}: model was trained on feature schema {str(schema)[:20]}, this "
-                             f"version of adaptive-hri uses {FEATURE_SCHEMA_VERSION}; retrain it with "
-                             "'hri train'")
+        raise ModelFileError(
+            f"{path}: model was trained on feature schema {str(schema)[:20]}, this "
+            f"version of adaptive-hri uses {FEATURE_SCHEMA_VERSION}; retrain it with "
+            "'hri train'"
+        )
     name = str(header["model"])
     if name not in USER_MODELS:
-        raise ModelFileError(f"{path}: model {name[:40]!r} is not a registered user model (known: "
-                             f"{', '.join(USER_MODELS)}); load the plugin that defines it first")
+        raise ModelFileError(
+            f"{path}: model {name[:40]!r} is not a registered user model (known: "
+            f"{', '.join(USER_MODELS)}); load the plugin that defines it first"
+        )
     cls = USER_MODELS.get(name)
     fmt = str(header["payload_format"])
     known = PAYLOAD_FORMATS[version] + ((cls.payload_format,) if version >= 2 else ())
     if fmt not in known:
-        raise ModelFileError(f"{path}: payload format {fmt[:40]!r} is not one of format {version}'s "
-                             f"({', '.join(dict.fromkeys(known))})")
+        raise ModelFileError(
+            f"{path}: payload format {fmt[:40]!r} is not one of format {version}'s "
+            f"({', '.join(dict.fromkeys(known))})"
+        )
     if fmt == "joblib" and not trust:
         raise ModelFileError(pickle_refusal(path, version))
-    intact = (len(payload) == header["payload_size"]
-              and hashlib.sha256(payload).hexdigest() == header["payload_sha256"])
+    intact = (
+        len(payload) == header["payload_size"]
+        and hashlib.sha256(payload).hexdigest() == header["payload_sha256"]
+    )
     n_features = len(MODEL_INPUT_NAMES)
     if header.get("n_features", n_features) != n_features:
-        raise ModelFileError(f"{path}: model takes {str(header.get('n_features'))[:20]} inputs, expected "
-                             f"{n_features}")
+        raise ModelFileError(
+            f"{path}: model takes {str(header.get('n_features'))[:20]} inputs, expected {n_features}"
+        )
     if not intact and fmt != "joblib":
-        raise ModelFileError(f"{path}: truncated or corrupt model file (header promises "
-                             f"{str(header['payload_size'])[:20]} payload bytes with checksum "
-                             f"{str(header['payload_sha256'])[:12]}..., found {len(payload)} bytes that "
-                             "do not match)")
+        raise ModelFileError(
+            f"{path}: truncated or corrupt model file (header promises "
+            f"{str(header['payload_size'])[:20]} payload bytes with checksum "
+            f"{str(header['payload_sha256'])[:12]}..., found {len(payload)} bytes that "
+            "do not match)"
+        )
     model: Any
     try:
         if fmt == "joblib":  # trusted: the caller said it made this file
@@ -244,32 +268,43 @@ def load_model(path: str | Path, *, trust: bool = False) -> LoadedModel:
         elif fmt == cls.payload_format:
             model = cls._restore(payload, dict(header["params"]), n_features)
         else:
-            raise ModelFileError(f"{path}: payload format {fmt!r} does not match model {name!r} "
-                                 f"(expected {cls.payload_format!r})")
+            raise ModelFileError(
+                f"{path}: payload format {fmt!r} does not match model {name!r} "
+                f"(expected {cls.payload_format!r})"
+            )
     except ModelFileError:
         raise
     except (StateError, LightGBMTextError) as exc:
         raise ModelFileError(f"{path}: invalid model file, refused: {exc}") from None
-    except (zlib.error, pickle.UnpicklingError, EOFError, ValueError, TypeError, KeyError,
-            AttributeError, IndexError, ImportError, UnicodeDecodeError, MemoryError,
-            RecursionError) as exc:
-        raise ModelFileError(f"{path}: corrupt model file (cannot decode its {fmt} payload: "
-                             f"{type(exc).__name__}: {str(exc)[:200]})") from None
+    except (
+        zlib.error,
+        pickle.UnpicklingError,
+        EOFError,
+        ValueError,
+        TypeError,
+        KeyError,
+        AttributeError,
+        IndexError,
+        ImportError,
+        UnicodeDecodeError,
+        MemoryError,
+        RecursionError,
+    ) as exc:
+        raise ModelFileError(
+            f"{path}: corrupt model file (cannot decode its {fmt} payload: "
+            f"{type(exc).__name__}: {str(exc)[:200]})"
+        ) from None
     except Exception as exc:  # noqa: BLE001 - e.g. lightgbm.basic.LightGBMError
-        raise ModelFileError(f"{path}: corrupt model file ({type(exc).__name__}: {str(exc)[:200]})"
-                             ) from None
+        raise ModelFileError(f"{path}: corrupt model file ({type(exc).__name__}: {str(exc)[:200]})") from None
     if not isinstance(model, UserModel) or not hasattr(model, "n_features_in_"):
-        raise ModelFileError(f"{path}: the payload is a {type(model).__name__}, expected a fitted "
-                             "user model")
+        raise ModelFileError(f"{path}: the payload is a {type(model).__name__}, expected a fitted user model")
     if model.name != name:
-        raise ModelFileError(f"{path}: header says model {name!r} but the payload is a "
-                             f"{model.name!r} model")
+        raise ModelFileError(f"{path}: header says model {name!r} but the payload is a {model.name!r} model")
     if int(model.n_features_in_) != n_features:
         raise ModelFileError(f"{path}: model takes {model.n_features_in_} inputs, expected {n_features}")
     if fmt != "joblib":
         _probe(model, path)
-    return LoadedModel(model=model, metadata=dict(header.get("metadata", {})), header=header,
-                       path=path)
+    return LoadedModel(model=model, metadata=dict(header.get("metadata", {})), header=header, path=path)
 
 
 def _probe(model: UserModel, path: Path) -> None:
@@ -284,9 +319,11 @@ def _probe(model: UserModel, path: Path) -> None:
     except ValueError as exc:
         raise ModelFileError(f"{path}: invalid model file, refused: {exc}") from None
     except Exception as exc:  # noqa: BLE001 - e.g. a scikit-learn version that lacks an attribute
-        raise ModelFileError(f"{path}: the model does not predict ({type(exc).__name__}: "
-                             f"{str(exc)[:200]}); it may need another scikit-learn version "
-                             "(re-train it with 'hri train')") from None
+        raise ModelFileError(
+            f"{path}: the model does not predict ({type(exc).__name__}: "
+            f"{str(exc)[:200]}); it may need another scikit-learn version "
+            "(re-train it with 'hri train')"
+        ) from None
 
 
 def convert_model(src: str | Path, dst: str | Path, *, trust: bool = False) -> Path:

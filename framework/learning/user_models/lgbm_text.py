@@ -60,34 +60,83 @@ MAX_LEAVES = 131_072
 #: Most leaves of all trees together.
 MAX_TOTAL_LEAVES = 20_000_000
 
-_HEADER_KEYS = ("version", "num_class", "num_tree_per_iteration", "label_index", "max_feature_idx",
-                "objective", "feature_names", "feature_infos", "tree_sizes")
-_TREE_KEYS = ("num_leaves", "num_cat", "split_feature", "split_gain", "threshold", "decision_type",
-              "left_child", "right_child", "leaf_value", "leaf_weight", "leaf_count",
-              "internal_value", "internal_weight", "internal_count", "is_linear", "shrinkage")
+_HEADER_KEYS = (
+    "version",
+    "num_class",
+    "num_tree_per_iteration",
+    "label_index",
+    "max_feature_idx",
+    "objective",
+    "feature_names",
+    "feature_infos",
+    "tree_sizes",
+)
+_TREE_KEYS = (
+    "num_leaves",
+    "num_cat",
+    "split_feature",
+    "split_gain",
+    "threshold",
+    "decision_type",
+    "left_child",
+    "right_child",
+    "leaf_value",
+    "leaf_weight",
+    "leaf_count",
+    "internal_value",
+    "internal_weight",
+    "internal_count",
+    "is_linear",
+    "shrinkage",
+)
 #: Tree arrays: key -> (length: "internal" = num_leaves - 1 or "leaves" = num_leaves, kind).
 _ARRAYS: dict[str, tuple[str, str]] = {
-    "split_feature": ("internal", "int"), "split_gain": ("internal", "float"),
-    "threshold": ("internal", "float"), "decision_type": ("internal", "int"),
-    "left_child": ("internal", "int"), "right_child": ("internal", "int"),
-    "leaf_value": ("leaves", "float"), "leaf_weight": ("leaves", "float"),
-    "leaf_count": ("leaves", "int"), "internal_value": ("internal", "float"),
-    "internal_weight": ("internal", "float"), "internal_count": ("internal", "int"),
+    "split_feature": ("internal", "int"),
+    "split_gain": ("internal", "float"),
+    "threshold": ("internal", "float"),
+    "decision_type": ("internal", "int"),
+    "left_child": ("internal", "int"),
+    "right_child": ("internal", "int"),
+    "leaf_value": ("leaves", "float"),
+    "leaf_weight": ("leaves", "float"),
+    "leaf_count": ("leaves", "int"),
+    "internal_value": ("internal", "float"),
+    "internal_weight": ("internal", "float"),
+    "internal_count": ("internal", "int"),
 }
 #: Tree arrays that prediction (LightGBM's or lleaves') reads: parsed and range-checked.
-_PARSED = frozenset({"split_feature", "threshold", "decision_type", "left_child", "right_child",
-                     "leaf_value"})
+_PARSED = frozenset(
+    {"split_feature", "threshold", "decision_type", "left_child", "right_child", "leaf_value"}
+)
 #: Parameters that must keep their (empty or default) value: files, other machines, devices,
 #: and settings adaptive-hri never uses (refit would otherwise act on them).
 _FIXED_PARAMS: dict[str, tuple[str, ...]] = {
-    "data": ("",), "valid": ("",), "forcedsplits_filename": ("",), "forcedbins_filename": ("",),
-    "machine_list_filename": ("",), "machines": ("",), "parser_config_file": ("",),
-    "categorical_feature": ("",), "label_column": ("",), "weight_column": ("",),
-    "group_column": ("",), "ignore_column": ("",), "num_machines": ("1",),
-    "tree_learner": ("serial",), "device_type": ("cpu",), "linear_tree": ("0",),
-    "boosting": ("gbdt",), "objective": ("multiclass",), "num_class": ("3",),
-    "input_model": ("",), "output_model": ("",), "output_result": ("",), "convert_model": ("",),
-    "init_score_file": ("",), "valid_data_initscores": ("",), "gpu_device_id_list": ("",),
+    "data": ("",),
+    "valid": ("",),
+    "forcedsplits_filename": ("",),
+    "forcedbins_filename": ("",),
+    "machine_list_filename": ("",),
+    "machines": ("",),
+    "parser_config_file": ("",),
+    "categorical_feature": ("",),
+    "label_column": ("",),
+    "weight_column": ("",),
+    "group_column": ("",),
+    "ignore_column": ("",),
+    "num_machines": ("1",),
+    "tree_learner": ("serial",),
+    "device_type": ("cpu",),
+    "linear_tree": ("0",),
+    "boosting": ("gbdt",),
+    "objective": ("multiclass",),
+    "num_class": ("3",),
+    "input_model": ("",),
+    "output_model": ("",),
+    "output_result": ("",),
+    "convert_model": ("",),
+    "init_score_file": ("",),
+    "valid_data_initscores": ("",),
+    "gpu_device_id_list": ("",),
 }
 
 _INT = r"-?[0-9]{1,10}"
@@ -133,13 +182,17 @@ def _decode(data: bytes | str) -> str:
         except UnicodeDecodeError:
             what = "not UTF-8"
         line = raw.count(b"\n", 0, exc.start) + 1
-        raise _fail(f"LightGBM text model has byte 0x{byte:02x} at offset {exc.start} (line {line}): "
-                    f"{what}; LightGBM models are plain ASCII") from None
+        raise _fail(
+            f"LightGBM text model has byte 0x{byte:02x} at offset {exc.start} (line {line}): "
+            f"{what}; LightGBM models are plain ASCII"
+        ) from None
     bad = _BAD_CHAR.search(text)
     if bad is not None:
         line = text.count("\n", 0, bad.start()) + 1
-        raise _fail(f"LightGBM text model has control character {bad.group()!r} at offset {bad.start()} "
-                    f"(line {line}); LightGBM models are printable ASCII lines")
+        raise _fail(
+            f"LightGBM text model has control character {bad.group()!r} at offset {bad.start()} "
+            f"(line {line}); LightGBM models are printable ASCII lines"
+        )
     return text
 
 
@@ -197,8 +250,10 @@ def _check_structure(left: np.ndarray, right: np.ndarray, n_leaves: int, where: 
         bad = np.flatnonzero((child >= n_internal) | (child < -n_leaves))
         if bad.size:
             i = int(bad[0])
-            raise _fail(f"{where}: {name}[{i}] = {int(child[i])} is out of range (internal nodes "
-                        f"0..{n_internal - 1}, leaves -1..-{n_leaves})")
+            raise _fail(
+                f"{where}: {name}[{i}] = {int(child[i])} is out of range (internal nodes "
+                f"0..{n_internal - 1}, leaves -1..-{n_leaves})"
+            )
     children = np.concatenate([left, right])
     parents = np.concatenate([np.arange(n_internal), np.arange(n_internal)])
     is_node = children >= 0
@@ -241,8 +296,13 @@ def _check_tree(block: str, index: int, n_features: int) -> int:
     if tuple(keys) != _TREE_KEYS:
         extra = [k for k in keys if k not in _TREE_KEYS]
         missing = [k for k in _TREE_KEYS if k not in keys]
-        detail = (f"unexpected key {extra[0][:40]!r}" if extra else
-                  f"missing {missing[0]!r}" if missing else "keys repeated or out of order")
+        detail = (
+            f"unexpected key {extra[0][:40]!r}"
+            if extra
+            else f"missing {missing[0]!r}"
+            if missing
+            else "keys repeated or out of order"
+        )
         raise _fail(f"{where}: {detail} (expected {', '.join(_TREE_KEYS)})")
     n_leaves = _int(values["num_leaves"], f"{where}: num_leaves")
     if not 1 <= n_leaves <= MAX_LEAVES:
@@ -267,14 +327,18 @@ def _check_tree(block: str, index: int, n_features: int) -> int:
     bad = np.flatnonzero((feature < 0) | (feature >= n_features))
     if bad.size:
         i = int(bad[0])
-        raise _fail(f"{where}: split_feature[{i}] = {int(feature[i])}, expected 0..{n_features - 1} "
-                    f"(the {n_features} model inputs)")
+        raise _fail(
+            f"{where}: split_feature[{i}] = {int(feature[i])}, expected 0..{n_features - 1} "
+            f"(the {n_features} model inputs)"
+        )
     dtype = arrays["decision_type"]
     bad = np.flatnonzero((dtype < 0) | (dtype > 15) | ((dtype & 1) != 0) | (((dtype >> 2) & 3) == 3))
     if bad.size:
         i = int(bad[0])
-        raise _fail(f"{where}: decision_type[{i}] = {int(dtype[i])} is not a numerical split "
-                    "(categorical bit set or unknown missing type)")
+        raise _fail(
+            f"{where}: decision_type[{i}] = {int(dtype[i])} is not a numerical split "
+            "(categorical bit set or unknown missing type)"
+        )
     _check_structure(arrays["left_child"], arrays["right_child"], n_leaves, where)
     return n_leaves
 
@@ -296,20 +360,33 @@ def _check_header(lines: Sequence[str], n_features: int, n_classes: int) -> dict
     if tuple(keys) != _HEADER_KEYS:
         extra = [k for k in keys if k not in _HEADER_KEYS]
         missing = [k for k in _HEADER_KEYS if k not in keys]
-        detail = (f"unexpected key {extra[0][:40]!r}" if extra else
-                  f"missing {missing[0]!r}" if missing else "keys repeated or out of order")
+        detail = (
+            f"unexpected key {extra[0][:40]!r}"
+            if extra
+            else f"missing {missing[0]!r}"
+            if missing
+            else "keys repeated or out of order"
+        )
         raise _fail(f"LightGBM header: {detail} (expected {', '.join(_HEADER_KEYS)})")
     if values["version"] != "v4":
         raise _fail(f"LightGBM header: version={values['version'][:20]}, expected v4 (LightGBM 4)")
-    for key, expected in (("num_class", n_classes), ("num_tree_per_iteration", n_classes),
-                          ("label_index", 0), ("max_feature_idx", n_features - 1)):
+    for key, expected in (
+        ("num_class", n_classes),
+        ("num_tree_per_iteration", n_classes),
+        ("label_index", 0),
+        ("max_feature_idx", n_features - 1),
+    ):
         got = _int(values[key], f"LightGBM header: {key}")
         if got != expected:
-            raise _fail(f"LightGBM header: {key}={got}, expected {expected} "
-                        f"({n_classes} classes, {n_features} model inputs)")
+            raise _fail(
+                f"LightGBM header: {key}={got}, expected {expected} "
+                f"({n_classes} classes, {n_features} model inputs)"
+            )
     if values["objective"] != f"multiclass num_class:{n_classes}":
-        raise _fail(f"LightGBM header: objective={values['objective'][:60]!r}, expected "
-                    f"'multiclass num_class:{n_classes}'")
+        raise _fail(
+            f"LightGBM header: objective={values['objective'][:60]!r}, expected "
+            f"'multiclass num_class:{n_classes}'"
+        )
     for key, pattern in (("feature_names", _NAME), ("feature_infos", _INFO)):
         tokens = values[key].split(" ")
         if len(tokens) != n_features:
@@ -361,8 +438,10 @@ def _check_tail(tail: str) -> dict[str, str]:
         raise _fail(f"LightGBM text: unexpected line {lines[pos][:40]!r} after the model")
     for key, allowed in _FIXED_PARAMS.items():
         if key in params and params[key] not in allowed:
-            raise _fail(f"LightGBM parameters: [{key}: {params[key][:40]}] is not allowed in a user model "
-                        f"(expected {' or '.join(repr(a) for a in allowed)})")
+            raise _fail(
+                f"LightGBM parameters: [{key}: {params[key][:40]}] is not allowed in a user model "
+                f"(expected {' or '.join(repr(a) for a in allowed)})"
+            )
     return params
 
 
@@ -397,15 +476,19 @@ def _validate(text: str, n_features: int, n_classes: int) -> str:
     for i, size in enumerate(sizes):
         head = f"Tree={i}\n"
         if size <= len(head) + 3 or pos + size > len(text):
-            raise _fail(f"LightGBM header: tree_sizes[{i}] = {size} does not fit the text "
-                        f"({len(text) - pos} characters left)")
-        block = text[pos:pos + size]
+            raise _fail(
+                f"LightGBM header: tree_sizes[{i}] = {size} does not fit the text "
+                f"({len(text) - pos} characters left)"
+            )
+        block = text[pos : pos + size]
         if not block.startswith(head):
-            raise _fail(f"tree {i}: tree_sizes do not match the trees (expected {head.strip()!r} at "
-                        f"offset {pos}, found {block[:12]!r})")
+            raise _fail(
+                f"tree {i}: tree_sizes do not match the trees (expected {head.strip()!r} at "
+                f"offset {pos}, found {block[:12]!r})"
+            )
         if not block.endswith("\n\n\n") or "\n\n" in block[:-3]:
             raise _fail(f"tree {i}: tree_sizes[{i}] = {size} does not end the tree where its text ends")
-        total_leaves += _check_tree(block[len(head):-3], i, n_features)
+        total_leaves += _check_tree(block[len(head) : -3], i, n_features)
         if total_leaves > MAX_TOTAL_LEAVES:
             raise _fail(f"LightGBM model has more than {MAX_TOTAL_LEAVES} leaves")
         pos += size
@@ -416,7 +499,13 @@ def _validate(text: str, n_features: int, n_classes: int) -> str:
 def safe_loaded_params(params: dict[str, Any]) -> dict[str, Any]:
     """A loaded booster's parameters without those that name files or other machines (kept
     empty by the validation anyway; dropped so that ``refit`` can never act on them)."""
-    drop = set(_FIXED_PARAMS) - {"boosting", "objective", "num_class", "tree_learner", "linear_tree",
-                                 "device_type"}
+    drop = set(_FIXED_PARAMS) - {
+        "boosting",
+        "objective",
+        "num_class",
+        "tree_learner",
+        "linear_tree",
+        "device_type",
+    }
     drop |= {"local_listen_port", "time_out", "machine_list_file", "gpu_platform_id", "gpu_device_id"}
     return {k: v for k, v in params.items() if k not in drop}

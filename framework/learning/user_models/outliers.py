@@ -92,8 +92,7 @@ class OutlierResult:
     method: str
 
 
-def outlier_mask(X: np.ndarray, method: str, *, contamination: float = 0.01,
-                 seed: int = 0) -> np.ndarray:
+def outlier_mask(X: np.ndarray, method: str, *, contamination: float = 0.01, seed: int = 0) -> np.ndarray:
     """Boolean mask of the rows to keep (True = inlier)."""
     cls = OUTLIER_METHODS.get(method)  # a ConfigError naming the known ones
     if X.shape[0] < 10:
@@ -101,9 +100,15 @@ def outlier_mask(X: np.ndarray, method: str, *, contamination: float = 0.01,
     return cls().mask(X, contamination, seed)
 
 
-def remove_outliers(X: np.ndarray, y: np.ndarray, sample_weight: np.ndarray | None = None, *,
-                    method: str = "none", contamination: float = 0.01,
-                    seed: int = 0) -> OutlierResult:
+def remove_outliers(
+    X: np.ndarray,
+    y: np.ndarray,
+    sample_weight: np.ndarray | None = None,
+    *,
+    method: str = "none",
+    contamination: float = 0.01,
+    seed: int = 0,
+) -> OutlierResult:
     """Drop the rows ``method`` flags as outliers."""
     keep = outlier_mask(X, method, contamination=contamination, seed=seed)
     w = None if sample_weight is None else sample_weight[keep]

@@ -65,11 +65,18 @@ class _SklearnModel(UserModel):
         est = getattr(model, "estimator_", None)
         expected = type(model._make_estimator())
         if type(est) is not expected:
-            raise ValueError(f"{cls.name}: the fitted estimator is a {type(est).__name__}, expected a "
-                             f"{expected.__name__}")
+            raise ValueError(
+                f"{cls.name}: the fitted estimator is a {type(est).__name__}, expected a {expected.__name__}"
+            )
         classes = np.asarray(getattr(est, "classes_", None))
-        if classes.ndim != 1 or classes.dtype.kind not in "iu" or not 1 <= classes.size <= N_LABELS \
-                or np.any(np.diff(classes) <= 0) or classes.min() < 0 or classes.max() >= N_LABELS:
+        if (
+            classes.ndim != 1
+            or classes.dtype.kind not in "iu"
+            or not 1 <= classes.size <= N_LABELS
+            or np.any(np.diff(classes) <= 0)
+            or classes.min() < 0
+            or classes.max() >= N_LABELS
+        ):
             raise ValueError(f"{cls.name}: the estimator's classes must be label indices 0..2")
         return model
 
@@ -80,17 +87,21 @@ class DecisionTreeModel(_SklearnModel):
 
     name = "dt"
 
-    def __init__(self, criterion: str = "gini", max_depth: int | None = None,
-                 min_samples_leaf: int = 1, seed: int = 0) -> None:
+    def __init__(
+        self, criterion: str = "gini", max_depth: int | None = None, min_samples_leaf: int = 1, seed: int = 0
+    ) -> None:
         self.criterion = criterion
         self.max_depth = max_depth
         self.min_samples_leaf = min_samples_leaf
         self.seed = seed
 
     def _make_estimator(self) -> Any:
-        return DecisionTreeClassifier(criterion=self.criterion, max_depth=self.max_depth,
-                                      min_samples_leaf=self.min_samples_leaf,
-                                      random_state=self.seed)
+        return DecisionTreeClassifier(
+            criterion=self.criterion,
+            max_depth=self.max_depth,
+            min_samples_leaf=self.min_samples_leaf,
+            random_state=self.seed,
+        )
 
 
 @register_user_model
@@ -105,8 +116,14 @@ class RandomForestModel(_SklearnModel):
     name = "rf"
     SMALL_BATCH: ClassVar[int] = 2000
 
-    def __init__(self, n_estimators: int = 500, max_features: float = 0.4, criterion: str = "gini",
-                 n_jobs: int = 1, seed: int = 0) -> None:
+    def __init__(
+        self,
+        n_estimators: int = 500,
+        max_features: float = 0.4,
+        criterion: str = "gini",
+        n_jobs: int = 1,
+        seed: int = 0,
+    ) -> None:
         self.n_estimators = n_estimators
         self.max_features = max_features
         self.criterion = criterion
@@ -114,9 +131,13 @@ class RandomForestModel(_SklearnModel):
         self.seed = seed
 
     def _make_estimator(self) -> Any:
-        return RandomForestClassifier(n_estimators=self.n_estimators, max_features=self.max_features,
-                                      criterion=self.criterion, n_jobs=self.n_jobs,
-                                      random_state=self.seed)
+        return RandomForestClassifier(
+            n_estimators=self.n_estimators,
+            max_features=self.max_features,
+            criterion=self.criterion,
+            n_jobs=self.n_jobs,
+            random_state=self.seed,
+        )
 
     def _predict_proba(self, X: np.ndarray) -> np.ndarray:
         est = self.estimator_
@@ -136,8 +157,9 @@ class AdaBoostModel(_SklearnModel):
         self.seed = seed
 
     def _make_estimator(self) -> Any:
-        return AdaBoostClassifier(n_estimators=self.n_estimators, learning_rate=self.learning_rate,
-                                  random_state=self.seed)
+        return AdaBoostClassifier(
+            n_estimators=self.n_estimators, learning_rate=self.learning_rate, random_state=self.seed
+        )
 
 
 @register_user_model
@@ -181,11 +203,22 @@ class _DirectPredictor:
         X = np.ascontiguousarray(X, dtype=np.float64)
         out = np.empty(X.shape[0] * self._n_class, dtype=np.float64)
         n = ctypes.c_int64(0)
-        self._safe_call(self._lib.LGBM_BoosterPredictForMat(
-            self._booster._handle, X.ctypes.data_as(ctypes.c_void_p), ctypes.c_int(1),  # float64
-            ctypes.c_int32(X.shape[0]), ctypes.c_int32(X.shape[1]), ctypes.c_int(1),  # row major
-            ctypes.c_int(0), ctypes.c_int(0), ctypes.c_int(-1),  # normal predict, all iterations
-            self._param, ctypes.byref(n), out.ctypes.data_as(ctypes.POINTER(ctypes.c_double))))
+        self._safe_call(
+            self._lib.LGBM_BoosterPredictForMat(
+                self._booster._handle,
+                X.ctypes.data_as(ctypes.c_void_p),
+                ctypes.c_int(1),  # float64
+                ctypes.c_int32(X.shape[0]),
+                ctypes.c_int32(X.shape[1]),
+                ctypes.c_int(1),  # row major
+                ctypes.c_int(0),
+                ctypes.c_int(0),
+                ctypes.c_int(-1),  # normal predict, all iterations
+                self._param,
+                ctypes.byref(n),
+                out.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
+            )
+        )
         return out.reshape(X.shape[0], self._n_class)
 
 
@@ -205,9 +238,16 @@ class LightGBMModel(UserModel):
     #: Batches up to this many rows predict on one thread through the C API directly.
     SMALL_BATCH: ClassVar[int] = 512
 
-    def __init__(self, n_estimators: int = 500, learning_rate: float = 0.4, num_leaves: int = 80,
-                 subsample: float = 1.0, min_child_samples: int = 20, n_jobs: int = 1,
-                 seed: int = 0) -> None:
+    def __init__(
+        self,
+        n_estimators: int = 500,
+        learning_rate: float = 0.4,
+        num_leaves: int = 80,
+        subsample: float = 1.0,
+        min_child_samples: int = 20,
+        n_jobs: int = 1,
+        seed: int = 0,
+    ) -> None:
         self.n_estimators = n_estimators
         self.learning_rate = learning_rate
         self.num_leaves = num_leaves
@@ -219,11 +259,18 @@ class LightGBMModel(UserModel):
     def lgb_params(self) -> dict[str, Any]:
         """The parameters passed to :func:`lightgbm.train`."""
         return {
-            "objective": "multiclass", "num_class": N_LABELS,
-            "learning_rate": self.learning_rate, "num_leaves": self.num_leaves,
-            "bagging_fraction": self.subsample, "bagging_freq": 1 if self.subsample < 1.0 else 0,
-            "min_data_in_leaf": self.min_child_samples, "num_threads": self.n_jobs,
-            "seed": self.seed, "deterministic": True, "force_col_wise": True, "verbose": -1,
+            "objective": "multiclass",
+            "num_class": N_LABELS,
+            "learning_rate": self.learning_rate,
+            "num_leaves": self.num_leaves,
+            "bagging_fraction": self.subsample,
+            "bagging_freq": 1 if self.subsample < 1.0 else 0,
+            "min_data_in_leaf": self.min_child_samples,
+            "num_threads": self.n_jobs,
+            "seed": self.seed,
+            "deterministic": True,
+            "force_col_wise": True,
+            "verbose": -1,
         }
 
     def _fit(self, X: np.ndarray, y: np.ndarray, sample_weight: np.ndarray | None) -> None:
@@ -246,15 +293,21 @@ class LightGBMModel(UserModel):
             return np.asarray(self.booster_.predict(X, num_threads=1))
         return np.asarray(self.booster_.predict(X))
 
-    def continue_fit(self, X: Any, y: Any, sample_weight: Any = None,
-                     n_rounds: int = 50) -> LightGBMModel:
+    def continue_fit(self, X: Any, y: Any, sample_weight: Any = None, n_rounds: int = 50) -> LightGBMModel:
         """Add ``n_rounds`` boosting rounds fitted on new data (LightGBM ``init_model``)."""
         from framework.learning.user_models.base import as_inputs, encode_labels
 
         Xa, yi = as_inputs(X, self.n_features_in_), encode_labels(y)
         data = lgb.Dataset(Xa, label=yi, weight=sample_weight, free_raw_data=True)
-        self._set_booster(lgb.train(self.lgb_params(), data, num_boost_round=n_rounds,
-                                    init_model=self.booster_, keep_training_booster=False))
+        self._set_booster(
+            lgb.train(
+                self.lgb_params(),
+                data,
+                num_boost_round=n_rounds,
+                init_model=self.booster_,
+                keep_training_booster=False,
+            )
+        )
         return self
 
     def refit_leaves(self, X: Any, y: Any, decay_rate: float = 0.9) -> LightGBMModel:
@@ -306,9 +359,11 @@ class LightGBMModel(UserModel):
         # what refit builds its booster from: never a file, network or device setting of the file
         booster.params = safe_loaded_params(dict(booster.params or {}))
         if booster.num_feature() != n_features or booster.num_model_per_iteration() != N_LABELS:
-            raise ValueError(f"booster has {booster.num_feature()} features and "
-                             f"{booster.num_model_per_iteration()} classes, expected {n_features} "
-                             f"and {N_LABELS}")
+            raise ValueError(
+                f"booster has {booster.num_feature()} features and "
+                f"{booster.num_model_per_iteration()} classes, expected {n_features} "
+                f"and {N_LABELS}"
+            )
         model.classes_ = np.array(LABELS)
         model.n_features_in_ = n_features
         model._set_booster(booster)

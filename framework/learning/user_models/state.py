@@ -70,8 +70,16 @@ DTYPES = frozenset({"|b1", "|i1", "|u1", "<i2", "<u2", "<i4", "<u4", "<i8", "<u8
 #: Most dimensions of one array.
 MAX_NDIM = 4
 
-_TREE_FIELDS = ("left_child", "right_child", "feature", "threshold", "impurity", "n_node_samples",
-                "weighted_n_node_samples", "missing_go_to_left")
+_TREE_FIELDS = (
+    "left_child",
+    "right_child",
+    "feature",
+    "threshold",
+    "impurity",
+    "n_node_samples",
+    "weighted_n_node_samples",
+    "missing_go_to_left",
+)
 _TREE_LEAF = -1
 _TREE_UNDEFINED = -2
 
@@ -152,11 +160,18 @@ class _Writer:
             return {"$model": model_state(v, self, depth + 1)}
         if type(v) is KNeighborsClassifier:
             params = v.get_params(deep=False)
-            return {"$knn": {"params": self.value(params, depth + 1),
-                             "X": self.value(np.asarray(v._fit_X), depth + 1),
-                             "y": self.value(np.asarray(v.classes_)[np.asarray(v._y)], depth + 1)}}
-        if isinstance(v, BaseEstimator) and type(v).__name__ in ESTIMATORS and \
-                _estimators().get(type(v).__name__) is type(v):
+            return {
+                "$knn": {
+                    "params": self.value(params, depth + 1),
+                    "X": self.value(np.asarray(v._fit_X), depth + 1),
+                    "y": self.value(np.asarray(v.classes_)[np.asarray(v._y)], depth + 1),
+                }
+            }
+        if (
+            isinstance(v, BaseEstimator)
+            and type(v).__name__ in ESTIMATORS
+            and _estimators().get(type(v).__name__) is type(v)
+        ):
             attrs = {k: x for k, x in vars(v).items() if not k.startswith("__")}
             return {"$estimator": {"class": type(v).__name__, "attrs": self.value(attrs, depth + 1)}}
         raise NotData(f"a {type(v).__module__}.{type(v).__qualname__} is not plain data")
@@ -164,18 +179,24 @@ class _Writer:
     def tree(self, tree: Any, depth: int) -> dict[str, Any]:
         state = tree.__getstate__()
         nodes = state["nodes"]
-        return {"n_features": int(tree.n_features), "n_classes": [int(c) for c in tree.n_classes],
-                "n_outputs": int(tree.n_outputs), "max_depth": int(state["max_depth"]),
-                "node_count": int(state["node_count"]),
-                "nodes": {f: {"$array": self.array(np.ascontiguousarray(nodes[f]))}
-                          for f in nodes.dtype.names},
-                "value": {"$array": self.array(state["values"])}}
+        return {
+            "n_features": int(tree.n_features),
+            "n_classes": [int(c) for c in tree.n_classes],
+            "n_outputs": int(tree.n_outputs),
+            "max_depth": int(state["max_depth"]),
+            "node_count": int(state["node_count"]),
+            "nodes": {f: {"$array": self.array(np.ascontiguousarray(nodes[f]))} for f in nodes.dtype.names},
+            "value": {"$array": self.array(state["values"])},
+        }
 
 
 def model_state(model: Any, writer: _Writer, depth: int = 0) -> dict[str, Any]:
     """One user model as a document fragment: name, parameters, fitted state."""
-    return {"name": model.name, "params": writer.value(model.get_params(deep=False), depth + 1),
-            "state": writer.value(model._state(), depth + 1)}
+    return {
+        "name": model.name,
+        "params": writer.value(model.get_params(deep=False), depth + 1),
+        "state": writer.value(model._state(), depth + 1),
+    }
 
 
 def encode_model(model: Any) -> bytes:
@@ -278,11 +299,16 @@ class _Reader:
         return body
 
     def generator(self, state: Any, what: str) -> np.random.Generator:
-        ok = (isinstance(state, dict) and state.get("bit_generator") == "PCG64"
-              and set(state) == {"bit_generator", "state", "has_uint32", "uinteger"}
-              and isinstance(state["state"], dict) and set(state["state"]) == {"state", "inc"}
-              and all(_uint(state["state"][k], 128) for k in ("state", "inc"))
-              and state["has_uint32"] in (0, 1) and _uint(state["uinteger"], 32))
+        ok = (
+            isinstance(state, dict)
+            and state.get("bit_generator") == "PCG64"
+            and set(state) == {"bit_generator", "state", "has_uint32", "uinteger"}
+            and isinstance(state["state"], dict)
+            and set(state["state"]) == {"state", "inc"}
+            and all(_uint(state["state"][k], 128) for k in ("state", "inc"))
+            and state["has_uint32"] in (0, 1)
+            and _uint(state["uinteger"], 32)
+        )
         if not ok:
             raise _fail(f"{what}: not a PCG64 random generator state")
         rng = np.random.Generator(np.random.PCG64())
@@ -290,11 +316,15 @@ class _Reader:
         return rng
 
     def tree(self, body: Any, what: str) -> Any:
-        body = self.fields(body, {"n_features", "n_classes", "n_outputs", "max_depth", "node_count",
-                                  "nodes", "value"}, what)
+        body = self.fields(
+            body, {"n_features", "n_classes", "n_outputs", "max_depth", "node_count", "nodes", "value"}, what
+        )
         nodes = body["nodes"]
-        if not isinstance(nodes, dict) or not set(nodes) <= set(_TREE_FIELDS) \
-                or not set(_TREE_FIELDS[:7]) <= set(nodes):
+        if (
+            not isinstance(nodes, dict)
+            or not set(nodes) <= set(_TREE_FIELDS)
+            or not set(_TREE_FIELDS[:7]) <= set(nodes)
+        ):
             raise _fail(f"{what}: tree nodes must have the fields {', '.join(_TREE_FIELDS)}")
         arrays = {f: self.value(ref, f"{what}.{f}") for f, ref in nodes.items()}
         value = self.value(body["value"], f"{what}.value")
@@ -307,18 +337,35 @@ class _Reader:
         params = self.value(body["params"], f"{what}.params", depth + 1)
         X = self.value(body["X"], f"{what}.X", depth + 1)
         y = self.value(body["y"], f"{what}.y", depth + 1)
-        allowed = {"n_neighbors", "radius", "algorithm", "leaf_size", "metric", "metric_params", "p",
-                   "n_jobs", "weights"}
+        allowed = {
+            "n_neighbors",
+            "radius",
+            "algorithm",
+            "leaf_size",
+            "metric",
+            "metric_params",
+            "p",
+            "n_jobs",
+            "weights",
+        }
         if not isinstance(params, dict) or not set(params) <= allowed:
             raise _fail(f"{what}: k-NN parameters must be among {', '.join(sorted(allowed))}")
         if not all(v is None or isinstance(v, bool | int | float | str) for v in params.values()):
             raise _fail(f"{what}: k-NN parameters must be plain values")
-        if not isinstance(X, np.ndarray) or X.ndim != 2 or X.shape[1] != self.n_features \
-                or X.dtype.kind != "f" or not np.all(np.isfinite(X)):
-            raise _fail(f"{what}: k-NN training matrix must be finite floats with {self.n_features} "
-                        "columns")
-        if not isinstance(y, np.ndarray) or y.shape != (X.shape[0],) or y.dtype.kind not in "iu" \
-                or (y.size and (y.min() < 0 or y.max() > 2)):
+        if (
+            not isinstance(X, np.ndarray)
+            or X.ndim != 2
+            or X.shape[1] != self.n_features
+            or X.dtype.kind != "f"
+            or not np.all(np.isfinite(X))
+        ):
+            raise _fail(f"{what}: k-NN training matrix must be finite floats with {self.n_features} columns")
+        if (
+            not isinstance(y, np.ndarray)
+            or y.shape != (X.shape[0],)
+            or y.dtype.kind not in "iu"
+            or (y.size and (y.min() < 0 or y.max() > 2))
+        ):
             raise _fail(f"{what}: k-NN labels must be one label index (0..2) per training row")
         k = params.get("n_neighbors")
         if isinstance(k, bool) or not isinstance(k, int) or not 1 <= k <= max(1, X.shape[0]):
@@ -353,8 +400,7 @@ def _uint(v: Any, bits: int) -> bool:
     return isinstance(v, int) and not isinstance(v, bool) and 0 <= v < (1 << bits)
 
 
-def build_tree(body: dict[str, Any], arrays: dict[str, Any], value: Any, n_features: int,
-               what: str) -> Any:
+def build_tree(body: dict[str, Any], arrays: dict[str, Any], value: Any, n_features: int, what: str) -> Any:
     """A scikit-learn ``Tree`` from checked node arrays (see the module docs)."""
     from sklearn.tree._tree import NODE_DTYPE, Tree
 
@@ -366,8 +412,16 @@ def build_tree(body: dict[str, Any], arrays: dict[str, Any], value: Any, n_featu
     n = body["node_count"]
     if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= MAX_TREE_NODES:
         raise _fail(f"{what}: node_count {n!r} is not in 1..{MAX_TREE_NODES}")
-    kinds = {"left_child": "i", "right_child": "i", "feature": "i", "threshold": "f", "impurity": "f",
-             "n_node_samples": "i", "weighted_n_node_samples": "f", "missing_go_to_left": "u"}
+    kinds = {
+        "left_child": "i",
+        "right_child": "i",
+        "feature": "i",
+        "threshold": "f",
+        "impurity": "f",
+        "n_node_samples": "i",
+        "weighted_n_node_samples": "f",
+        "missing_go_to_left": "u",
+    }
     for f, arr in arrays.items():
         if not isinstance(arr, np.ndarray) or arr.shape != (n,) or arr.dtype.kind != kinds[f]:
             raise _fail(f"{what}: {f} must be {n} values of kind {kinds[f]!r}")
@@ -383,8 +437,9 @@ def build_tree(body: dict[str, Any], arrays: dict[str, Any], value: Any, n_featu
     if "missing_go_to_left" in arrays and np.any(arrays["missing_go_to_left"] > 1):
         raise _fail(f"{what}: missing_go_to_left must be 0 or 1")
     left, right, feature = arrays["left_child"], arrays["right_child"], arrays["feature"]
-    depth = check_tree(left.astype(np.int64), right.astype(np.int64), feature.astype(np.int64),
-                       n_features, what)
+    depth = check_tree(
+        left.astype(np.int64), right.astype(np.int64), feature.astype(np.int64), n_features, what
+    )
     if body["max_depth"] != depth:
         raise _fail(f"{what}: max_depth is {body['max_depth']!r}, the tree's depth is {depth}")
     names = NODE_DTYPE.names if hasattr(NODE_DTYPE, "names") else np.dtype(NODE_DTYPE).names
@@ -397,15 +452,15 @@ def build_tree(body: dict[str, Any], arrays: dict[str, Any], value: Any, n_featu
             raise _fail(f"{what}: this scikit-learn needs the node field {f!r}, which the file lacks")
     tree = Tree(n_features, np.array(ncls, dtype=np.intp), 1)
     try:
-        tree.__setstate__({"max_depth": depth, "node_count": n, "nodes": nodes,
-                           "values": np.ascontiguousarray(value)})
+        tree.__setstate__(
+            {"max_depth": depth, "node_count": n, "nodes": nodes, "values": np.ascontiguousarray(value)}
+        )
     except (ValueError, TypeError, KeyError) as exc:
         raise _fail(f"{what}: scikit-learn refused the tree ({exc})") from None
     return tree
 
 
-def check_tree(left: np.ndarray, right: np.ndarray, feature: np.ndarray, n_features: int,
-               what: str) -> int:
+def check_tree(left: np.ndarray, right: np.ndarray, feature: np.ndarray, n_features: int, what: str) -> int:
     """Check a scikit-learn tree's structure; returns its depth (see the module docs)."""
     n = left.shape[0]
     leaf = left == _TREE_LEAF
@@ -449,8 +504,7 @@ def decode_model(payload: bytes, *, n_features: int, max_bytes: int | None = Non
     raw = _decompress(payload, MAX_STATE_BYTES if max_bytes is None else max_bytes)
     nl = raw.find(b"\n", 0, MAX_DOCUMENT_BYTES + 1)
     if nl < 0:
-        raise _fail("the state document is missing or longer than the limit of "
-                    f"{MAX_DOCUMENT_BYTES} bytes")
+        raise _fail(f"the state document is missing or longer than the limit of {MAX_DOCUMENT_BYTES} bytes")
     try:
         doc = json.loads(raw[:nl].decode("ascii"), parse_constant=_reject_constant)
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
@@ -467,11 +521,18 @@ def decode_model(payload: bytes, *, n_features: int, max_bytes: int | None = Non
     arrays: list[np.ndarray] = []
     offset = nl + 1
     for i, spec in enumerate(specs):
-        if not isinstance(spec, dict) or set(spec) != {"dtype", "shape"} or spec["dtype"] not in DTYPES \
-                or not isinstance(spec["shape"], list) or len(spec["shape"]) > MAX_NDIM \
-                or not all(_uint(d, 40) for d in spec["shape"]):
-            raise _fail(f"array {i}: needs a dtype among {', '.join(sorted(DTYPES))} and a shape of "
-                        f"at most {MAX_NDIM} sizes")
+        if (
+            not isinstance(spec, dict)
+            or set(spec) != {"dtype", "shape"}
+            or spec["dtype"] not in DTYPES
+            or not isinstance(spec["shape"], list)
+            or len(spec["shape"]) > MAX_NDIM
+            or not all(_uint(d, 40) for d in spec["shape"])
+        ):
+            raise _fail(
+                f"array {i}: needs a dtype among {', '.join(sorted(DTYPES))} and a shape of "
+                f"at most {MAX_NDIM} sizes"
+            )
         dtype = np.dtype(spec["dtype"])
         count = math.prod(spec["shape"])
         nbytes = count * dtype.itemsize
@@ -508,8 +569,9 @@ def _estimator(reader: _Reader, body: dict[str, Any], what: str, depth: int) -> 
     if fitted and nfi != reader.n_features:  # an unfitted template (RF's estimator) has none
         raise _fail(f"{what}: {name} takes {nfi!r} inputs, expected {reader.n_features}")
     n_jobs = getattr(est, "n_jobs", None)
-    if n_jobs is not None and (isinstance(n_jobs, bool) or not isinstance(n_jobs, int) or
-                               not -1 <= n_jobs <= 64):
+    if n_jobs is not None and (
+        isinstance(n_jobs, bool) or not isinstance(n_jobs, int) or not -1 <= n_jobs <= 64
+    ):
         raise _fail(f"{what}: n_jobs {n_jobs!r} is not in -1..64")
     for sub in ("estimator_", "estimators_"):
         val = getattr(est, sub, None)

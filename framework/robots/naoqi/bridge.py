@@ -50,8 +50,13 @@ EventHandler = Callable[[Any], None]
 
 #: libqi errors of a call whose connection (or service) went away (measured: a killed peer gives
 #: "Session closed", a closed server "Service removed", later calls "Socket is not connected").
-CONNECTION_LOST: tuple[str, ...] = ("session closed", "service removed", "socket is not connected",
-                                    "not connected", "connection closed")
+CONNECTION_LOST: tuple[str, ...] = (
+    "session closed",
+    "service removed",
+    "socket is not connected",
+    "not connected",
+    "connection closed",
+)
 
 
 #: Where ``qi`` 3.1.5 has wheels (``cp38``-``cp312``, ``manylinux_2_17_x86_64``; no sdist).
@@ -63,9 +68,12 @@ def qi_supported_here() -> bool:
     import platform
     import sys
 
-    return (sys.platform.startswith("linux") and platform.machine() in ("x86_64", "AMD64")
-            and platform.python_implementation() == "CPython"
-            and (3, 8) <= sys.version_info[:2] <= (3, 12))
+    return (
+        sys.platform.startswith("linux")
+        and platform.machine() in ("x86_64", "AMD64")
+        and platform.python_implementation() == "CPython"
+        and (3, 8) <= sys.version_info[:2] <= (3, 12)
+    )
 
 
 def import_qi() -> Any:
@@ -81,15 +89,20 @@ def import_qi() -> Any:
         import platform
         import sys
 
-        here = (f"{platform.system()} {platform.machine()}, {platform.python_implementation()} "
-                f"{sys.version_info.major}.{sys.version_info.minor}")
+        here = (
+            f"{platform.system()} {platform.machine()}, {platform.python_implementation()} "
+            f"{sys.version_info.major}.{sys.version_info.minor}"
+        )
         if not qi_supported_here():
-            raise QiUnavailable(f"the NAOqi backend needs the 'qi' package (LibQi Python bindings), which is "
-                                f"not available for this platform ({here}); qi exists for {QI_PLATFORMS} "
-                                f"only") from None
-        raise QiUnavailable(f"the NAOqi backend needs the 'qi' package (LibQi Python bindings), which is not "
-                            f"installed ({exc}); install it with: pip install 'adaptive-hri[pepper]'"
-                            ) from None
+            raise QiUnavailable(
+                f"the NAOqi backend needs the 'qi' package (LibQi Python bindings), which is "
+                f"not available for this platform ({here}); qi exists for {QI_PLATFORMS} "
+                f"only"
+            ) from None
+        raise QiUnavailable(
+            f"the NAOqi backend needs the 'qi' package (LibQi Python bindings), which is not "
+            f"installed ({exc}); install it with: pip install 'adaptive-hri[pepper]'"
+        ) from None
     return qi
 
 
@@ -131,8 +144,10 @@ def classify_connect_error(message: str, url: RobotUrl) -> Exception:
     """
     low = message.lower()
     if "auth" in low:
-        return LoginRefused(f"the robot at {url.address} refused the login for user "
-                            f"{url.user or 'nao'!r} ({message}); check the password")
+        return LoginRefused(
+            f"the robot at {url.address} refused the login for user "
+            f"{url.user or 'nao'!r} ({message}); check the password"
+        )
     hint = ""
     tls_words = ("ssl", "handshake", "certificate", "stream truncated")
     if url.protocol == "tcps" and any(w in low for w in tls_words):
@@ -186,15 +201,18 @@ class QiBridge:
         if url.login:
             assert url.password is not None, "parse_robot_url resolves the password"
             session.setClientAuthenticatorFactory(
-                _AuthenticatorFactory(url.user or "nao", url.password.reveal()))
+                _AuthenticatorFactory(url.user or "nao", url.password.reveal())
+            )
         try:
             fut = session.connect(url.qi_url, _async=True)
             await self._await(fut, timeout_s, "connect", "connect")
         except CallTimeout:
             with contextlib.suppress(Exception):
                 session.close(_async=True)  # the attempt may still complete later: drop it
-            raise RobotUnreachable(f"the robot at {url.address} did not answer within {timeout_s:g} s "
-                                   f"(is it on, and on this network?)") from None
+            raise RobotUnreachable(
+                f"the robot at {url.address} did not answer within {timeout_s:g} s "
+                f"(is it on, and on this network?)"
+            ) from None
         except RobotCallError as exc:
             raise classify_connect_error(scrub(str(exc), self._secret()), url) from None
         self._session = session
@@ -270,8 +288,9 @@ class QiBridge:
         except TimeoutError:
             with contextlib.suppress(Exception):
                 qfut.cancel()
-            raise CallTimeout(f"{service}.{method} did not answer within {bound:g} s", service, method,
-                              bound) from None
+            raise CallTimeout(
+                f"{service}.{method} did not answer within {bound:g} s", service, method, bound
+            ) from None
         finally:
             self._pending.discard(afut)
 
@@ -306,8 +325,9 @@ class QiBridge:
         try:
             bound = getattr(proxy, method)
         except AttributeError:
-            raise RobotCallError(f"{service} has no method {method!r} on this robot "
-                                 f"(another NAOqi version?)") from None
+            raise RobotCallError(
+                f"{service} has no method {method!r} on this robot (another NAOqi version?)"
+            ) from None
         try:
             qfut = bound(*args, _async=True)
         except RuntimeError as exc:  # argument types rejected before sending, or not connected
@@ -340,8 +360,9 @@ class QiBridge:
             with contextlib.suppress(RuntimeError):
                 loop.call_soon_threadsafe(handler, value)
 
-        link = await self._await(sub.signal.connect(on_event, _async=True), None, "ALMemory",
-                                 f"subscriber({key}).signal.connect")
+        link = await self._await(
+            sub.signal.connect(on_event, _async=True), None, "ALMemory", f"subscriber({key}).signal.connect"
+        )
         entry = EventSubscription(key=key, subscriber=sub, link=int(link))
         self._subs.append(entry)
         return entry
@@ -353,8 +374,12 @@ class QiBridge:
             return
         for s in subs:
             with contextlib.suppress(Exception):
-                await self._await(s.subscriber.signal.disconnect(s.link, _async=True), 2.0, "ALMemory",
-                                  f"subscriber({s.key}).signal.disconnect")
+                await self._await(
+                    s.subscriber.signal.disconnect(s.link, _async=True),
+                    2.0,
+                    "ALMemory",
+                    f"subscriber({s.key}).signal.disconnect",
+                )
 
     async def close(self) -> None:
         """Unsubscribe and close the session (bounded; never raises)."""

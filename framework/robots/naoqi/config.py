@@ -14,11 +14,22 @@ from typing import Any
 
 #: Services the backend calls, by purpose. All are required unless listed in ``optional_services``.
 SPEECH_SERVICES: tuple[str, ...] = ("ALTextToSpeech", "ALAnimatedSpeech", "ALAnimationPlayer")
-MOTION_SERVICES: tuple[str, ...] = ("ALMotion", "ALBasicAwareness", "ALTracker",
-                                    "ALBackgroundMovement", "ALListeningMovement")
-PERCEPTION_SERVICES: tuple[str, ...] = ("ALMemory", "ALFaceDetection", "ALGazeAnalysis",
-                                        "ALFaceCharacteristics", "ALMood", "ALSpeechRecognition",
-                                        "ALSoundDetection")
+MOTION_SERVICES: tuple[str, ...] = (
+    "ALMotion",
+    "ALBasicAwareness",
+    "ALTracker",
+    "ALBackgroundMovement",
+    "ALListeningMovement",
+)
+PERCEPTION_SERVICES: tuple[str, ...] = (
+    "ALMemory",
+    "ALFaceDetection",
+    "ALGazeAnalysis",
+    "ALFaceCharacteristics",
+    "ALMood",
+    "ALSpeechRecognition",
+    "ALSoundDetection",
+)
 OTHER_SERVICES: tuple[str, ...] = ("ALAudioDevice",)
 ALL_SERVICES: tuple[str, ...] = SPEECH_SERVICES + MOTION_SERVICES + PERCEPTION_SERVICES + OTHER_SERVICES
 
@@ -46,25 +57,57 @@ SERVICE_PURPOSE: dict[str, str] = {
 #: library (``animations/Stand/...``, see ALAnimationPlayer "advanced" pages). Names not in the
 #: table are played with ``ALAnimationPlayer.runTag(name)``.
 DEFAULT_GESTURES: dict[str, tuple[str, str, str]] = {
-    "wave": ("animations/Stand/Gestures/Hey_6", "animations/Stand/Gestures/Hey_1",
-             "animations/Stand/Gestures/Hey_1"),
+    "wave": (
+        "animations/Stand/Gestures/Hey_6",
+        "animations/Stand/Gestures/Hey_1",
+        "animations/Stand/Gestures/Hey_1",
+    ),
     "bow": ("animations/Stand/Gestures/BowShort_1",) * 3,
-    "nod": ("animations/Stand/Gestures/Yes_1", "animations/Stand/Gestures/Yes_2",
-            "animations/Stand/Gestures/Yes_3"),
-    "explain": ("animations/Stand/Gestures/Explain_1", "animations/Stand/Gestures/Explain_5",
-                "animations/Stand/Gestures/Explain_10"),
-    "point_forward": ("animations/Stand/Gestures/You_1", "animations/Stand/Gestures/You_4",
-                      "animations/Stand/Gestures/You_4"),
-    "applause": ("animations/Stand/Gestures/Enthusiastic_4", "animations/Stand/Gestures/Enthusiastic_4",
-                 "animations/Stand/Gestures/Enthusiastic_5"),
+    "nod": (
+        "animations/Stand/Gestures/Yes_1",
+        "animations/Stand/Gestures/Yes_2",
+        "animations/Stand/Gestures/Yes_3",
+    ),
+    "explain": (
+        "animations/Stand/Gestures/Explain_1",
+        "animations/Stand/Gestures/Explain_5",
+        "animations/Stand/Gestures/Explain_10",
+    ),
+    "point_forward": (
+        "animations/Stand/Gestures/You_1",
+        "animations/Stand/Gestures/You_4",
+        "animations/Stand/Gestures/You_4",
+    ),
+    "applause": (
+        "animations/Stand/Gestures/Enthusiastic_4",
+        "animations/Stand/Gestures/Enthusiastic_4",
+        "animations/Stand/Gestures/Enthusiastic_5",
+    ),
 }
 
 #: Phrases ALSpeechRecognition spots (word spotting on). The backend needs speech start/end
 #: (``SpeechDetected``) more than words; the vocabulary gives short answers and question
 #: openers so that ``WordRecognized`` can flag the user's questions.
 DEFAULT_VOCABULARY: tuple[str, ...] = (
-    "yes", "no", "okay", "thank you", "sorry", "what", "why", "how", "when", "where", "who", "which",
-    "can you", "could you", "do you", "is it", "are you", "repeat", "pardon",
+    "yes",
+    "no",
+    "okay",
+    "thank you",
+    "sorry",
+    "what",
+    "why",
+    "how",
+    "when",
+    "where",
+    "who",
+    "which",
+    "can you",
+    "could you",
+    "do you",
+    "is it",
+    "are you",
+    "repeat",
+    "pardon",
 )
 
 
@@ -139,29 +182,44 @@ class NaoqiConfig:
 
     def __post_init__(self) -> None:
         if not 0.0 < self.min_volume <= self.max_volume <= 1.0:
-            raise ValueError(f"options 'min_volume' and 'max_volume' must satisfy 0 < min_volume <= "
-                             f"max_volume <= 1 (got {self.min_volume!r} and {self.max_volume!r})")
+            raise ValueError(
+                f"options 'min_volume' and 'max_volume' must satisfy 0 < min_volume <= "
+                f"max_volume <= 1 (got {self.min_volume!r} and {self.max_volume!r})"
+            )
         if self.emotion_source not in ("face_characteristics", "mood"):
-            raise ValueError(f"option 'emotion_source' must be 'face_characteristics' or 'mood' "
-                             f"(got {self.emotion_source!r})")
+            raise ValueError(
+                f"option 'emotion_source' must be 'face_characteristics' or 'mood' "
+                f"(got {self.emotion_source!r})"
+            )
         if not 0.0 <= self.asr_grace_s < self.silence_s:
             raise ValueError("option 'asr_grace_s' must be in [0, silence_s)")
-        for name in ("gaze_rate_hz", "emotion_rate_hz", "silence_s", "call_timeout_s", "connect_timeout_s",
-                     "say_timeout_factor", "gesture_timeout_s", "head_speed"):
+        for name in (
+            "gaze_rate_hz",
+            "emotion_rate_hz",
+            "silence_s",
+            "call_timeout_s",
+            "connect_timeout_s",
+            "say_timeout_factor",
+            "gesture_timeout_s",
+            "head_speed",
+        ):
             if not getattr(self, name) > 0:
                 raise ValueError(f"option {name!r} must be positive (got {getattr(self, name)!r})")
         if not self.head_speed <= 1.0:
-            raise ValueError(f"option 'head_speed' is a fraction of the maximum speed, 0..1 "
-                             f"(got {self.head_speed!r})")
+            raise ValueError(
+                f"option 'head_speed' is a fraction of the maximum speed, 0..1 (got {self.head_speed!r})"
+            )
         for name in ("human_contact_s", "human_aversion_s", "random_interval_s"):
             pair = getattr(self, name)
             if len(pair) != 2 or not 0.0 < pair[0] <= pair[1]:
-                raise ValueError(f"option {name!r} must be [a, b] seconds with 0 < a <= b "
-                                 f"(got {list(pair)!r})")
+                raise ValueError(
+                    f"option {name!r} must be [a, b] seconds with 0 < a <= b (got {list(pair)!r})"
+                )
         unknown = set(self.optional_services) - set(ALL_SERVICES)
         if unknown:
-            raise ValueError(f"option 'optional_services': not a service the backend uses: "
-                             f"{', '.join(sorted(unknown))}")
+            raise ValueError(
+                f"option 'optional_services': not a service the backend uses: {', '.join(sorted(unknown))}"
+            )
 
     @classmethod
     def option_defaults(cls) -> dict[str, Any]:

@@ -109,4 +109,4 @@ def one_line(text: str, limit: int = 300) -> str:
     and line breaks, at most ``limit`` characters."""
     head = _BOOST_WHERE.sub("", text.split("\n\nAt:", 1)[0])
     out = " ".join(head.split())
-    return out if len(out) <= limit else out[:limit - 3] + "..."
+    return out if len(out) <= limit else out[: limit - 3] + "..."

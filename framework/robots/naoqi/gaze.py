@@ -91,8 +91,9 @@ class GazeController:
 
     async def _head(self, yaw: float, pitch: float) -> None:
         y, p = clamp_head(yaw, pitch)
-        await self.bridge.call("ALMotion", "setAngles", ["HeadYaw", "HeadPitch"], [y, p],
-                               float(self.config.head_speed))
+        await self.bridge.call(
+            "ALMotion", "setAngles", ["HeadYaw", "HeadPitch"], [y, p], float(self.config.head_speed)
+        )
 
     async def _human(self) -> None:
         c = self.config
@@ -118,8 +119,10 @@ class GazeController:
                     await self.bridge.call("ALBasicAwareness", "resumeAwareness")
                 else:
                     await self.bridge.call("ALBasicAwareness", "pauseAwareness")
-                    await self._head(self.rng.uniform(-RANDOM_YAW, RANDOM_YAW),
-                                     self.rng.uniform(-RANDOM_PITCH, RANDOM_PITCH))
+                    await self._head(
+                        self.rng.uniform(-RANDOM_YAW, RANDOM_YAW),
+                        self.rng.uniform(-RANDOM_PITCH, RANDOM_PITCH),
+                    )
                 await self.clock.sleep(self.rng.uniform(*c.random_interval_s))
         except NaoqiError as exc:
             if not self.bridge.disconnected.is_set():  # a lost robot is reported by the run, once

@@ -36,19 +36,47 @@ TRACKING_MODE = "Head"
 
 #: ALFaceCharacteristics ``ExpressionProperties`` order -> framework emotion.
 FACE_EXPRESSIONS: tuple[tuple[str, str], ...] = (
-    ("neutral", "neutral"), ("happy", "happy"), ("surprised", "surprise"), ("angry", "angry"), ("sad", "sad"),
+    ("neutral", "neutral"),
+    ("happy", "happy"),
+    ("surprised", "surprise"),
+    ("angry", "angry"),
+    ("sad", "sad"),
 )
 #: ALMood ``currentPersonState()["expressions"]`` key -> framework emotion (laughter and
 #: excitement have no class: they are not emotions of the 7-class set).
-MOOD_EXPRESSIONS: dict[str, str] = {"calm": "neutral", "joy": "happy", "surprise": "surprise",
-                                    "anger": "angry", "sorrow": "sad"}
+MOOD_EXPRESSIONS: dict[str, str] = {
+    "calm": "neutral",
+    "joy": "happy",
+    "surprise": "surprise",
+    "anger": "angry",
+    "sorrow": "sad",
+}
 #: The framework emotions NAOqi never reports.
 UNOBSERVABLE_EMOTIONS: tuple[str, ...] = tuple(
-    e for e in EMOTIONS if e not in {m for _, m in FACE_EXPRESSIONS})
+    e for e in EMOTIONS if e not in {m for _, m in FACE_EXPRESSIONS}
+)
 
 WH_WORDS = frozenset({"what", "why", "how", "when", "where", "who", "whom", "whose", "which"})
-AUX_OPENERS = frozenset({"can", "could", "would", "will", "do", "does", "did", "is", "are", "was", "were",
-                         "may", "shall", "should", "have", "has"})
+AUX_OPENERS = frozenset(
+    {
+        "can",
+        "could",
+        "would",
+        "will",
+        "do",
+        "does",
+        "did",
+        "is",
+        "are",
+        "was",
+        "were",
+        "may",
+        "shall",
+        "should",
+        "have",
+        "has",
+    }
+)
 _SPOT_RE = re.compile(r"<\.\.\.>")
 _TAG_RE = re.compile(r"\\[a-z]+(?:=[^\\]*)?\\")
 
@@ -141,8 +169,11 @@ def is_question(text: str) -> bool:
         return False
     if words[0] in WH_WORDS:
         return True
-    return words[0] in AUX_OPENERS and len(words) >= 2 and words[1] in {"you", "i", "it", "we", "they",
-                                                                       "he", "she", "there", "this"}
+    return (
+        words[0] in AUX_OPENERS
+        and len(words) >= 2
+        and words[1] in {"you", "i", "it", "we", "they", "he", "she", "there", "this"}
+    )
 
 
 def parse_face_detected(value: Any) -> list[int]:
@@ -203,7 +234,7 @@ def emotion_from_face(scores: Any, min_confidence: float) -> tuple[str, float] |
     if not isinstance(scores, Sequence) or isinstance(scores, str) or len(scores) < len(FACE_EXPRESSIONS):
         return None
     try:
-        vals = [float(s) for s in list(scores)[:len(FACE_EXPRESSIONS)]]
+        vals = [float(s) for s in list(scores)[: len(FACE_EXPRESSIONS)]]
     except (TypeError, ValueError):
         return None
     i = max(range(len(vals)), key=lambda k: vals[k])

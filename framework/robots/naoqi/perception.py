@@ -58,16 +58,22 @@ log = logging.getLogger("adaptive_hri.naoqi")
 #: Wall seconds to wait for the samplers to end at stop().
 STOP_TIMEOUT_S = 2.0
 #: ALMemory events the perception subscribes to.
-EVENT_KEYS: tuple[str, ...] = ("FaceDetected", "GazeAnalysis/PersonStartsLookingAtRobot",
-                               "GazeAnalysis/PersonStopsLookingAtRobot", "SpeechDetected", "WordRecognized",
-                               "SoundDetected")
+EVENT_KEYS: tuple[str, ...] = (
+    "FaceDetected",
+    "GazeAnalysis/PersonStartsLookingAtRobot",
+    "GazeAnalysis/PersonStopsLookingAtRobot",
+    "SpeechDetected",
+    "WordRecognized",
+    "SoundDetected",
+)
 
 
 class NaoqiPerception:
     """Turns the robot's ALMemory events and polled keys into framework perception events."""
 
-    def __init__(self, bridge: QiBridge, bus: EventBus, clock: Clock, config: NaoqiConfig,
-                 available: frozenset[str]) -> None:
+    def __init__(
+        self, bridge: QiBridge, bus: EventBus, clock: Clock, config: NaoqiConfig, available: frozenset[str]
+    ) -> None:
         self.bridge = bridge
         self.bus = bus
         self.clock = clock
@@ -128,8 +134,10 @@ class NaoqiPerception:
         self._spawn(self._loop_every(1.0 / c.gaze_rate_hz, self.sample_gaze), "naoqi-gaze-sampler")
         self._spawn(self._loop_every(1.0 / c.emotion_rate_hz, self.sample_emotion), "naoqi-emotion-sampler")
         if c.face_lost_after_s is not None:
-            self._spawn(self._loop_every(min(0.5, c.face_lost_after_s / 2), self._face_watchdog),
-                        "naoqi-face-watchdog")
+            self._spawn(
+                self._loop_every(min(0.5, c.face_lost_after_s / 2), self._face_watchdog),
+                "naoqi-face-watchdog",
+            )
 
     async def stop(self) -> None:
         """Stop the samplers and unsubscribe the extractors (best effort, bounded)."""
@@ -240,8 +248,9 @@ class NaoqiPerception:
             if pid is None:
                 return
             try:
-                angles = await self.bridge.call("ALMemory", "getData",
-                                                f"PeoplePerception/Person/{pid}/HeadAngles")
+                angles = await self.bridge.call(
+                    "ALMemory", "getData", f"PeoplePerception/Person/{pid}/HeadAngles"
+                )
             except NaoqiError:
                 return  # the key does not exist (yet): no sample
             direction = mapping.gaze_direction(angles, self.config.gaze_angle_threshold)
@@ -266,8 +275,9 @@ class NaoqiPerception:
             if pid is None:
                 return
             try:
-                scores = await self.bridge.call("ALMemory", "getData",
-                                                f"PeoplePerception/Person/{pid}/ExpressionProperties")
+                scores = await self.bridge.call(
+                    "ALMemory", "getData", f"PeoplePerception/Person/{pid}/ExpressionProperties"
+                )
             except NaoqiError:
                 return
             result = mapping.emotion_from_face(scores, c.emotion_min_confidence)

@@ -67,6 +67,7 @@ EVENT_TALK_STARTED = "AdaptiveHRI/TalkStarted"
 EVENT_ADAPTIVE_ACTION = "AdaptiveHRI/AdaptiveAction"
 EVENT_QUESTION_ASKED = "AdaptiveHRI/QuestionAsked"
 
+
 @dataclasses.dataclass
 class RobotSnapshot:
     """The robot's settings read at start (restored at shutdown)."""
@@ -88,8 +89,9 @@ class NaoqiRobot(RobotBackend):
 
     name = "naoqi-pepper"
 
-    def __init__(self, url: str | RobotUrl, config: NaoqiConfig | None = None, *,
-                 password_file: str | None = None) -> None:
+    def __init__(
+        self, url: str | RobotUrl, config: NaoqiConfig | None = None, *, password_file: str | None = None
+    ) -> None:
         super().__init__()
         self.url = url if isinstance(url, RobotUrl) else parse_robot_url(url, password_file=password_file)
         self.config = config or NaoqiConfig()
@@ -118,8 +120,11 @@ class NaoqiRobot(RobotBackend):
         if missing:
             await self.bridge.close()
             what = "; ".join(f"{s} ({SERVICE_PURPOSE.get(s, 'used by the backend')})" for s in missing)
-            raise ServiceMissing(f"the robot at {self.url.address} lacks NAOqi service"
-                                 f"{'s' if len(missing) > 1 else ''} {what}", tuple(missing))
+            raise ServiceMissing(
+                f"the robot at {self.url.address} lacks NAOqi service"
+                f"{'s' if len(missing) > 1 else ''} {what}",
+                tuple(missing),
+            )
         self.available = frozenset(s for s in c.used_services() if s in names)
         try:
             await self._read_back()
@@ -131,14 +136,20 @@ class NaoqiRobot(RobotBackend):
         except BaseException:
             await self.shutdown()
             raise
-        await bus.publish(RobotStateChanged(robot=self.robot_id, state=self.state.to_dict(),
-                                            cause="robot_readback"))
+        await bus.publish(
+            RobotStateChanged(robot=self.robot_id, state=self.state.to_dict(), cause="robot_readback")
+        )
         snap = self.snapshot
-        bus.publish_nowait(LogMessage(message=(
-            f"naoqi: connected to {self.url} ({len(self.available)} services); read back volume "
-            f"{snap.volume}, speed {snap.speed}, pitchShift {snap.pitch_shift}, body language "
-            f"{snap.body_language_mode}, awareness {snap.awareness} ({snap.engagement_mode}), system "
-            f"volume {snap.output_volume}")))
+        bus.publish_nowait(
+            LogMessage(
+                message=(
+                    f"naoqi: connected to {self.url} ({len(self.available)} services); read back volume "
+                    f"{snap.volume}, speed {snap.speed}, pitchShift {snap.pitch_shift}, body language "
+                    f"{snap.body_language_mode}, awareness {snap.awareness} ({snap.engagement_mode}), system "
+                    f"volume {snap.output_volume}"
+                )
+            )
+        )
 
     async def _try(self, service: str, method: str, *args: Any) -> Any:
         """A read-back call that may fail on some NAOqi versions (None then, logged)."""
@@ -175,12 +186,18 @@ class NaoqiRobot(RobotBackend):
             volume=mapping.volume_level(s.volume) if s.volume is not None else d.volume,
             speech_rate=mapping.speed_level(s.speed) if s.speed is not None else d.speech_rate,
             pitch=mapping.pitch_level(s.pitch_shift) if s.pitch_shift is not None else d.pitch,
-            gesture_style=(mapping.gesture_style_of_mode(s.body_language_mode)
-                           if s.body_language_mode is not None else d.gesture_style),
+            gesture_style=(
+                mapping.gesture_style_of_mode(s.body_language_mode)
+                if s.body_language_mode is not None
+                else d.gesture_style
+            ),
             movements=bool(s.breath or s.background_movement) if s.breath is not None else d.movements,
             gaze=s.awareness if s.awareness is not None else d.gaze,
-            gaze_strategy=(mapping.strategy_of_engagement(s.engagement_mode)
-                           if s.engagement_mode is not None else d.gaze_strategy),
+            gaze_strategy=(
+                mapping.strategy_of_engagement(s.engagement_mode)
+                if s.engagement_mode is not None
+                else d.gaze_strategy
+            ),
         )
 
     def _on_disconnect(self, reason: str) -> None:
@@ -231,8 +248,9 @@ class NaoqiRobot(RobotBackend):
         if self.bus is None or self.clock is None or self.perception is None or self.gaze is None:
             raise RuntimeError("NaoqiRobot.setup(bus, clock) must be called first")
         if self.bridge.disconnected.is_set():
-            raise RobotDisconnected(f"lost the connection to the robot at {self.url.address} "
-                                    f"({self.bridge.disconnect_reason})")
+            raise RobotDisconnected(
+                f"lost the connection to the robot at {self.url.address} ({self.bridge.disconnect_reason})"
+            )
         return self.bus, self.clock, self.perception, self.gaze
 
     async def _announce(self, key: str, value: Any) -> None:
@@ -248,15 +266,17 @@ class NaoqiRobot(RobotBackend):
         body = f"{mapping.pitch_tag(self.state.pitch)} {text}"
         timeout = c.say_timeout_factor * est + c.say_timeout_margin_s
         async with self._say_lock:
-            await bus.publish(RobotSpeechStarted(robot=self.robot_id, text=text, duration=round(est, 6),
-                                                 question=question))
+            await bus.publish(
+                RobotSpeechStarted(robot=self.robot_id, text=text, duration=round(est, 6), question=question)
+            )
             perception.robot_speech_started()
             t0 = clock.now()
             try:
                 if c.animated_speech:
                     mode = mapping.BODY_LANGUAGE_MODE[self.state.gesture_style]
-                    await self.bridge.call("ALAnimatedSpeech", "say", body, {"bodyLanguageMode": mode},
-                                           timeout_s=timeout)
+                    await self.bridge.call(
+                        "ALAnimatedSpeech", "say", body, {"bodyLanguageMode": mode}, timeout_s=timeout
+                    )
                 else:
                     await self.bridge.call("ALTextToSpeech", "say", body, timeout_s=timeout)
             except asyncio.CancelledError:
@@ -293,9 +313,13 @@ class NaoqiRobot(RobotBackend):
         style = self.state.gesture_style
         table = self.config.gestures.get(name)
         path = table[("calm", "normal", "vivid").index(style)] if table else None
-        await bus.publish(ActionExecuted(robot=self.robot_id, name="gesture",
-                                         params={"name": name, "style": style,
-                                                 "animation": path or f"tag:{name}"}))
+        await bus.publish(
+            ActionExecuted(
+                robot=self.robot_id,
+                name="gesture",
+                params={"name": name, "style": style, "animation": path or f"tag:{name}"},
+            )
+        )
         t = self.config.gesture_timeout_s
         if path is not None:
             try:
@@ -317,13 +341,17 @@ class NaoqiRobot(RobotBackend):
         c = self.config
         tts = "ALTextToSpeech"
         if force or state.volume != old.volume:
-            await self.bridge.call(tts, "setVolume",
-                                   mapping.volume_value(state.volume, c.min_volume, c.max_volume))
+            await self.bridge.call(
+                tts, "setVolume", mapping.volume_value(state.volume, c.min_volume, c.max_volume)
+            )
         if force or state.speech_rate != old.speech_rate:
             await self.bridge.call(tts, "setParameter", "speed", mapping.speed_value(state.speech_rate))
         if (force or state.gesture_style != old.gesture_style) and "ALAnimatedSpeech" in self.available:
-            await self.bridge.call("ALAnimatedSpeech", "setBodyLanguageModeFromStr",
-                                   mapping.BODY_LANGUAGE_MODE[state.gesture_style])
+            await self.bridge.call(
+                "ALAnimatedSpeech",
+                "setBodyLanguageModeFromStr",
+                mapping.BODY_LANGUAGE_MODE[state.gesture_style],
+            )
         if force or state.movements != old.movements:
             await self.bridge.call("ALMotion", "setBreathEnabled", "Body", state.movements)
             for svc in ("ALBackgroundMovement", "ALListeningMovement"):
@@ -357,8 +385,9 @@ class NaoqiRobot(RobotBackend):
         y, p = clamp_head(yaw, pitch)
         if gaze.enabled:
             await self.bridge.call("ALBasicAwareness", "pauseAwareness")
-        await self.bridge.call("ALMotion", "setAngles", ["HeadYaw", "HeadPitch"], [y, p],
-                               float(self.config.head_speed))
+        await self.bridge.call(
+            "ALMotion", "setAngles", ["HeadYaw", "HeadPitch"], [y, p], float(self.config.head_speed)
+        )
         await bus.publish(HeadMoved(robot=self.robot_id, yaw=y, pitch=p))
 
 
@@ -383,7 +412,8 @@ class NaoqiRobotFactory:
     """
 
     defaults: ClassVar[Mapping[str, Any]] = MappingProxyType(
-        {"url": REQUIRED, "password_file": None, **NaoqiConfig.option_defaults()})
+        {"url": REQUIRED, "password_file": None, **NaoqiConfig.option_defaults()}
+    )
 
     def __call__(self, url: str, password_file: str | None = None, **options: Any) -> NaoqiRobot:
         robot_url = parse_robot_url(url, password_file=password_file)  # the user's input first

@@ -41,8 +41,10 @@ from framework.robots.naoqi.errors import PasswordMissing, RobotUrlError
 #: Environment variable holding the robot's password (NAOqi 2.9 login).
 PASSWORD_ENV = "HRI_ROBOT_PASSWORD"
 
-EXPECTED = ("expected naoqi://[nao[:PASSWORD]@]HOST[:PORT][?password_file=FILE] (NAOqi 2.9, tcps, "
-            "port 9503) or naoqi+tcp://HOST[:PORT] (NAOqi 2.5, tcp, port 9559)")
+EXPECTED = (
+    "expected naoqi://[nao[:PASSWORD]@]HOST[:PORT][?password_file=FILE] (NAOqi 2.9, tcps, "
+    "port 9503) or naoqi+tcp://HOST[:PORT] (NAOqi 2.5, tcp, port 9559)"
+)
 
 #: scheme -> (libqi protocol, default port, login required)
 SCHEMES: dict[str, tuple[str, int, bool]] = {
@@ -55,8 +57,10 @@ DEFAULT_USER = "nao"
 
 _SCHEME_RE = re.compile(r"[a-z][a-z0-9+.-]{0,15}")
 _USER_RE = re.compile(r"[A-Za-z0-9._-]{1,64}")
-_HOSTNAME_RE = re.compile(r"(?=.{1,253}$)[A-Za-z0-9](?:[A-Za-z0-9-]{0,61}[A-Za-z0-9])?"
-                          r"(?:\.[A-Za-z0-9](?:[A-Za-z0-9-]{0,61}[A-Za-z0-9])?)*")
+_HOSTNAME_RE = re.compile(
+    r"(?=.{1,253}$)[A-Za-z0-9](?:[A-Za-z0-9-]{0,61}[A-Za-z0-9])?"
+    r"(?:\.[A-Za-z0-9](?:[A-Za-z0-9-]{0,61}[A-Za-z0-9])?)*"
+)
 _QUERY_RE = re.compile(r"(?:[a-z_]{1,32}=[^&]*)(?:&[a-z_]{1,32}=[^&]*)*")
 
 
@@ -131,7 +135,7 @@ def _split_query(rest: str) -> tuple[str, dict[str, str]]:
     q = rest.rfind("?")
     if q < 0:
         return rest, {}
-    candidate = rest[q + 1:]
+    candidate = rest[q + 1 :]
     if not _QUERY_RE.fullmatch(candidate):
         return rest, {}
     pairs = [p.split("=", 1) for p in candidate.split("&")]
@@ -151,7 +155,7 @@ def _parse_host_port(hostport: str, default_port: int, has_at: bool) -> tuple[st
         end = hostport.find("]")
         if end < 0:
             raise _fail("unclosed '[' in the host")
-        host, tail = hostport[1:end], hostport[end + 1:]
+        host, tail = hostport[1:end], hostport[end + 1 :]
         if tail:
             if not tail.startswith(":"):
                 raise _fail("unexpected text after the IPv6 address")
@@ -208,8 +212,9 @@ def read_password_file(path: str | Path) -> tuple[str | None, str]:
     except UnicodeDecodeError:
         raise RobotUrlError(f"robot password file {str(p)!r} is not UTF-8 text") from None
     if st.st_mode & 0o077 and os.name == "posix":
-        raise RobotUrlError(f"robot password file {str(p)!r} is readable by other users; "
-                            f"restrict it with: chmod 600 {p}")
+        raise RobotUrlError(
+            f"robot password file {str(p)!r} is readable by other users; restrict it with: chmod 600 {p}"
+        )
     lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
     if not lines:
         raise RobotUrlError(f"robot password file {str(p)!r} is empty")
@@ -218,8 +223,9 @@ def read_password_file(path: str | Path) -> tuple[str | None, str]:
     return None, lines[0]
 
 
-def parse_robot_url(url: str, *, password_file: str | Path | None = None,
-                    environ: Mapping[str, str] | None = None) -> RobotUrl:
+def parse_robot_url(
+    url: str, *, password_file: str | Path | None = None, environ: Mapping[str, str] | None = None
+) -> RobotUrl:
     """Parse a ``--robot`` URL and resolve its password (see the module docs for the forms).
 
     ``password_file`` (``hri run --robot-password-file``) overrides the URL's ``?password_file=``; ``environ``
@@ -241,7 +247,7 @@ def parse_robot_url(url: str, *, password_file: str | Path | None = None,
     rest, query = _split_query(rest)
     at = rest.rfind("@")
     userinfo: str | None = rest[:at] if at >= 0 else None
-    hostport = rest[at + 1:] if at >= 0 else rest
+    hostport = rest[at + 1 :] if at >= 0 else rest
     if userinfo is None and ("/" in hostport.rstrip("/") or "#" in hostport):
         raise _fail("a path or fragment is not supported")
     host, port = _parse_host_port(hostport, default_port, at >= 0)
@@ -249,8 +255,10 @@ def parse_robot_url(url: str, *, password_file: str | Path | None = None,
     password: str | None = None
     if userinfo is not None:
         if not login:
-            raise _fail(f"{scheme}:// connects without a login; remove the user information "
-                        f"(or use naoqi:// for NAOqi 2.9)")
+            raise _fail(
+                f"{scheme}:// connects without a login; remove the user information "
+                f"(or use naoqi:// for NAOqi 2.9)"
+            )
         raw_user, has_pw, raw_pw = userinfo.partition(":")
         user = unquote(raw_user)
         if not _USER_RE.fullmatch(user):
@@ -273,8 +281,17 @@ def parse_robot_url(url: str, *, password_file: str | Path | None = None,
     if password is None:
         password = env.get(PASSWORD_ENV) or None
     if password is None:
-        raise PasswordMissing(f"no password for the robot login: give it in the URL "
-                              f"(naoqi://nao:PASSWORD@HOST), in a password file "
-                              f"(naoqi://nao@HOST?password_file=FILE) or in ${PASSWORD_ENV}")
-    return RobotUrl(scheme=scheme, host=host, port=port, protocol=protocol, login=True,
-                    user=user or DEFAULT_USER, password=Secret(password))
+        raise PasswordMissing(
+            f"no password for the robot login: give it in the URL "
+            f"(naoqi://nao:PASSWORD@HOST), in a password file "
+            f"(naoqi://nao@HOST?password_file=FILE) or in ${PASSWORD_ENV}"
+        )
+    return RobotUrl(
+        scheme=scheme,
+        host=host,
+        port=port,
+        protocol=protocol,
+        login=True,
+        user=user or DEFAULT_USER,
+        password=Secret(password),
+    )

@@ -38,12 +38,29 @@ if TYPE_CHECKING:
     from framework.runtime.console.script_tree import script_tree
     from framework.runtime.console.server import ConsoleServer, console_banner
 
-_LAZY = {"ActionSpec": "commands", "registered_actions": "commands", "ReplayLog": "replay",
-         "script_tree": "script_tree", "ConsoleServer": "server", "console_banner": "server"}
+_LAZY = {
+    "ActionSpec": "commands",
+    "registered_actions": "commands",
+    "ReplayLog": "replay",
+    "script_tree": "script_tree",
+    "ConsoleServer": "server",
+    "console_banner": "server",
+}
 
-__all__ = ["DEFAULT_HOST", "DEFAULT_PORT", "ActionSpec", "ConsoleConfig", "ConsoleError", "ConsoleServer",
-           "ReplayLog", "console_banner", "parse_bind", "registered_actions", "require_web_stack",
-           "script_tree"]
+__all__ = [
+    "DEFAULT_HOST",
+    "DEFAULT_PORT",
+    "ActionSpec",
+    "ConsoleConfig",
+    "ConsoleError",
+    "ConsoleServer",
+    "ReplayLog",
+    "console_banner",
+    "parse_bind",
+    "registered_actions",
+    "require_web_stack",
+    "script_tree",
+]
 
 
 def __getattr__(name: str) -> Any:

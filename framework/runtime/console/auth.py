@@ -62,8 +62,13 @@ def is_wildcard(host: str) -> bool:
     return host.strip("[]") in ("0.0.0.0", "::", "")
 
 
-def resolve_token(host: str, token: str | None = None, token_file: Path | str | None = None,
-                  require: bool | None = None, env: dict[str, str] | None = None) -> tuple[str | None, bool]:
+def resolve_token(
+    host: str,
+    token: str | None = None,
+    token_file: Path | str | None = None,
+    require: bool | None = None,
+    env: dict[str, str] | None = None,
+) -> tuple[str | None, bool]:
     """``(token, generated)`` for a console bound to ``host``.
 
     ``require``: None means "only when ``host`` is not ``127.0.0.1`` / ``localhost`` /
@@ -102,8 +107,9 @@ class AccessPolicy:
     cookie_name: str = "hri_console"
 
     @classmethod
-    def for_bind(cls, host: str, port: int, token: str | None,
-                 extra_hosts: Iterable[str] = ()) -> AccessPolicy:
+    def for_bind(
+        cls, host: str, port: int, token: str | None, extra_hosts: Iterable[str] = ()
+    ) -> AccessPolicy:
         """The policy of a console bound to ``host:port``."""
         if is_wildcard(host):
             allowed = None
@@ -145,18 +151,29 @@ button{{font:inherit;padding:.4rem .9rem}}</style></head>
 <button type="submit">Open the console</button></form></body></html>"""
 
 #: The refusal page's own policy: its inline style, no script at all.
-_PAGE_POLICY = (b"default-src 'none'; style-src 'unsafe-inline'; img-src data:; form-action 'self'; "
-                b"frame-ancestors 'none'")
+_PAGE_POLICY = (
+    b"default-src 'none'; style-src 'unsafe-inline'; img-src data:; form-action 'self'; "
+    b"frame-ancestors 'none'"
+)
 
 _MESSAGES = {
-    401: ("Token required", "This operator console needs its access token. Open the address printed "
-                            "by <code>hri run --console</code> or <code>hri console</code> (it ends in "
-                            "<code>?token=…</code>) or paste the token below."),
-    403: ("Wrong token", "The token does not match this console's token (a restarted run prints a new "
-                         "one unless it was given with a file or the environment). Paste the right token."),
-    421: ("Wrong host", "This console does not answer to this host name (protection against DNS "
-                        "rebinding). Use the address printed by <code>hri run --console</code> or "
-                        "<code>hri console</code>."),
+    401: (
+        "Token required",
+        "This operator console needs its access token. Open the address printed "
+        "by <code>hri run --console</code> or <code>hri console</code> (it ends in "
+        "<code>?token=…</code>) or paste the token below.",
+    ),
+    403: (
+        "Wrong token",
+        "The token does not match this console's token (a restarted run prints a new "
+        "one unless it was given with a file or the environment). Paste the right token.",
+    ),
+    421: (
+        "Wrong host",
+        "This console does not answer to this host name (protection against DNS "
+        "rebinding). Use the address printed by <code>hri run --console</code> or "
+        "<code>hri console</code>.",
+    ),
 }
 
 
@@ -190,8 +207,13 @@ class AccessMiddleware:
         if status != 200:
             await self._deny(scope, receive, send, status, headers)
             return
-        if (pol.token is not None and source == "query" and scope["type"] == "http"
-                and scope.get("method") == "GET" and not scope.get("path", "/").startswith("/api/")):
+        if (
+            pol.token is not None
+            and source == "query"
+            and scope["type"] == "http"
+            and scope.get("method") == "GET"
+            and not scope.get("path", "/").startswith("/api/")
+        ):
             await self._login_redirect(scope, send, query)
             return
         await self.app(scope, receive, send)
@@ -218,21 +240,38 @@ class AccessMiddleware:
         rest = urlencode({k: v for k, v in query.items() if k != "token"})
         location = scope.get("path", "/") + (f"?{rest}" if rest else "")
         cookie = f"{self.policy.cookie_name}={self.policy.token}; HttpOnly; SameSite=Strict; Path=/"
-        await send({"type": "http.response.start", "status": 303,
-                    "headers": [(b"location", location.encode("latin-1")),
-                                (b"set-cookie", cookie.encode("latin-1")), (b"cache-control", b"no-store"),
-                                (b"referrer-policy", b"no-referrer"), (b"content-length", b"0")]})
+        await send(
+            {
+                "type": "http.response.start",
+                "status": 303,
+                "headers": [
+                    (b"location", location.encode("latin-1")),
+                    (b"set-cookie", cookie.encode("latin-1")),
+                    (b"cache-control", b"no-store"),
+                    (b"referrer-policy", b"no-referrer"),
+                    (b"content-length", b"0"),
+                ],
+            }
+        )
         await send({"type": "http.response.body", "body": b""})
 
-    async def _deny(self, scope: Scope, receive: Receive, send: Send, status: int,
-                    headers: dict[str, str]) -> None:
+    async def _deny(
+        self, scope: Scope, receive: Receive, send: Send, status: int, headers: dict[str, str]
+    ) -> None:
         title, message = _MESSAGES.get(status, ("Forbidden", "Access denied."))
         if scope["type"] == "websocket":
             if "websocket.http.response" in scope.get("extensions", {}):
                 body = json.dumps({"error": title, "status": status}).encode()
-                await send({"type": "websocket.http.response.start", "status": status,
-                            "headers": [(b"content-type", b"application/json"),
-                                        (b"content-length", str(len(body)).encode())]})
+                await send(
+                    {
+                        "type": "websocket.http.response.start",
+                        "status": status,
+                        "headers": [
+                            (b"content-type", b"application/json"),
+                            (b"content-length", str(len(body)).encode()),
+                        ],
+                    }
+                )
                 await send({"type": "websocket.http.response.body", "body": body})
             else:
                 await send({"type": "websocket.close", "code": 1008, "reason": title})
@@ -242,8 +281,10 @@ class AccessMiddleware:
         out: list[tuple[bytes, bytes]] = [(b"cache-control", b"no-store")]
         if wants_html:
             body = _PAGE.format(code=status, title=html.escape(title), message=message).encode()
-            out += [(b"content-type", b"text/html; charset=utf-8"),
-                    (b"content-security-policy", _PAGE_POLICY)]
+            out += [
+                (b"content-type", b"text/html; charset=utf-8"),
+                (b"content-security-policy", _PAGE_POLICY),
+            ]
         else:
             body = json.dumps({"error": title, "status": status}).encode()
             out.append((b"content-type", b"application/json"))
@@ -252,4 +293,3 @@ class AccessMiddleware:
             out.append((b"www-authenticate", b'Bearer realm="hri-console"'))
         await send({"type": "http.response.start", "status": status, "headers": out})
         await send({"type": "http.response.body", "body": body})
-

@@ -59,16 +59,22 @@ class Frame:
 
     def json(self) -> str:
         if self._json is None:
-            self._json = json.dumps({"k": self.k, "t": self.t, "ev": self.events, "ops": self.ops},
-                                    separators=(",", ":"), ensure_ascii=False, allow_nan=False, default=str)
+            self._json = json.dumps(
+                {"k": self.k, "t": self.t, "ev": self.events, "ops": self.ops},
+                separators=(",", ":"),
+                ensure_ascii=False,
+                allow_nan=False,
+                default=str,
+            )
         return self._json
 
 
 class ClientChannel:
     """The outgoing side of one browser connection (see the module docs)."""
 
-    def __init__(self, number: int, maxsize: int, send_timeout_s: float | None,
-                 min_interval_s: float = 0.0) -> None:
+    def __init__(
+        self, number: int, maxsize: int, send_timeout_s: float | None, min_interval_s: float = 0.0
+    ) -> None:
         if maxsize < 1:
             raise ValueError("client queue size must be at least 1")
         self.number = number
@@ -164,22 +170,35 @@ class ClientChannel:
                         await self._send(websocket, self._direct.popleft())
                     elif self.resync:
                         self.resync = self._stale = False
-                        msg = {"type": "snapshot", "dropped": self.dropped, "resyncs": self.resyncs,
-                               **snapshot(self)}
-                        await self._send(websocket, json.dumps(msg, separators=(",", ":"), ensure_ascii=False,
-                                                               allow_nan=False, default=str))
+                        msg = {
+                            "type": "snapshot",
+                            "dropped": self.dropped,
+                            "resyncs": self.resyncs,
+                            **snapshot(self),
+                        }
+                        await self._send(
+                            websocket,
+                            json.dumps(
+                                msg, separators=(",", ":"), ensure_ascii=False, allow_nan=False, default=str
+                            ),
+                        )
                     elif self._frames:
                         n = min(len(self._frames), MAX_BATCH)
                         frames = [self._frames.popleft() for _ in range(n)]
-                        text = (f'{{"type":"frames","dropped":{self.dropped},"resyncs":{self.resyncs},'
-                                f'"frames":[{",".join(f.json() for f in frames)}]}}')
+                        text = (
+                            f'{{"type":"frames","dropped":{self.dropped},"resyncs":{self.resyncs},'
+                            f'"frames":[{",".join(f.json() for f in frames)}]}}'
+                        )
                         await self._send(websocket, text)
                         self.sent_frames += n
                     else:
                         break
         except TimeoutError:
-            log.warning("console: browser %s did not take a message within %s s; closing it", self.label,
-                        self.send_timeout_s)
+            log.warning(
+                "console: browser %s did not take a message within %s s; closing it",
+                self.label,
+                self.send_timeout_s,
+            )
             self.closed = True
             with contextlib.suppress(Exception):
                 async with asyncio.timeout(1.0):

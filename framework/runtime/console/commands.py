@@ -63,16 +63,23 @@ class ActionSpec:
     adaptive: bool = False
 
     def to_dict(self) -> dict[str, Any]:
-        return {"name": self.name, "description": self.description, "parameters": dict(self.parameters),
-                "adaptive": self.adaptive}
+        return {
+            "name": self.name,
+            "description": self.description,
+            "parameters": dict(self.parameters),
+            "adaptive": self.adaptive,
+        }
 
 
 def registered_actions() -> list[ActionSpec]:
     """The registered actions (built-ins, plug-ins, ``--actions`` modules) the operator is offered."""
     from framework.interaction.action import ACTIONS
 
-    return [ActionSpec(name, cls.description, dict(cls.parameters), bool(cls.adaptive))
-            for name, cls in sorted(ACTIONS.items()) if name not in NOT_OFFERED]
+    return [
+        ActionSpec(name, cls.description, dict(cls.parameters), bool(cls.adaptive))
+        for name, cls in sorted(ACTIONS.items())
+        if name not in NOT_OFFERED
+    ]
 
 
 class CommandError(ValueError):
@@ -159,17 +166,36 @@ class Ready:
     pass
 
 
-Command = (TakeControl | ReleaseControl | Pause | Resume | SetAutonomy | Decide | Say | RunAction | Stop
-           | Seek | Ping | Ready)
+Command = (
+    TakeControl
+    | ReleaseControl
+    | Pause
+    | Resume
+    | SetAutonomy
+    | Decide
+    | Say
+    | RunAction
+    | Stop
+    | Seek
+    | Ping
+    | Ready
+)
 #: Commands that need control of the run (and are refused in replay).
 CONTROL_COMMANDS: tuple[type, ...] = (Pause, Resume, SetAutonomy, Decide, Say, RunAction, Stop)
 
 _FIELDS: dict[str, frozenset[str]] = {
-    "take_control": frozenset({"force", "name"}), "release_control": frozenset(), "pause": frozenset(),
-    "resume": frozenset(), "autonomy": frozenset({"level", "deadline_s"}),
-    "decide": frozenset({"proposal", "action"}), "say": frozenset({"text"}),
-    "action": frozenset({"name", "params"}), "stop": frozenset({"confirm"}), "seek": frozenset({"t"}),
-    "ping": frozenset(), "ready": frozenset(),
+    "take_control": frozenset({"force", "name"}),
+    "release_control": frozenset(),
+    "pause": frozenset(),
+    "resume": frozenset(),
+    "autonomy": frozenset({"level", "deadline_s"}),
+    "decide": frozenset({"proposal", "action"}),
+    "say": frozenset({"text"}),
+    "action": frozenset({"name", "params"}),
+    "stop": frozenset({"confirm"}),
+    "seek": frozenset({"t"}),
+    "ping": frozenset(),
+    "ready": frozenset(),
 }
 COMMAND_NAMES: tuple[str, ...] = tuple(_FIELDS)
 
@@ -232,8 +258,9 @@ def _number(value: Any, what: str) -> float:
     return float(value)
 
 
-def parse_command(raw: str | bytes, catalog: ActionCatalog,
-                  limits: CommandLimits | None = None) -> tuple[int | str | None, Command]:
+def parse_command(
+    raw: str | bytes, catalog: ActionCatalog, limits: CommandLimits | None = None
+) -> tuple[int | str | None, Command]:
     """``(id, command)`` from one browser message, or :class:`CommandError` (with the ``id``
     when it could be read)."""
     lim = limits or CommandLimits()
@@ -247,8 +274,12 @@ def parse_command(raw: str | bytes, catalog: ActionCatalog,
     if not isinstance(msg, dict):
         raise CommandError("a command must be a JSON object")
     msg_id = msg.get("id")
-    if msg_id is not None and not (isinstance(msg_id, int) and not isinstance(msg_id, bool)
-                                   or isinstance(msg_id, str) and len(msg_id) <= 64):
+    if msg_id is not None and not (
+        isinstance(msg_id, int)
+        and not isinstance(msg_id, bool)
+        or isinstance(msg_id, str)
+        and len(msg_id) <= 64
+    ):
         raise CommandError("'id' must be an integer or a short text")
     if too_large:  # read only for its id, so the page can tell which command was refused
         raise CommandError(f"message too large ({len(raw)} bytes, at most {lim.max_message_bytes})", msg_id)
@@ -269,8 +300,10 @@ def _command(msg: dict[str, Any], catalog: ActionCatalog, lim: CommandLimits) ->
         allowed = ", ".join(sorted(_FIELDS[cmd])) or "none"
         raise CommandError(f"{cmd}: unknown field(s) {', '.join(extra)} (allowed: {allowed})")
     if cmd == "take_control":
-        return TakeControl(force=_bool(msg.get("force", False), "force"),
-                           name=clean_text(msg.get("name", ""), "name", lim.max_name_chars, allow_empty=True))
+        return TakeControl(
+            force=_bool(msg.get("force", False), "force"),
+            name=clean_text(msg.get("name", ""), "name", lim.max_name_chars, allow_empty=True),
+        )
     if cmd == "release_control":
         return ReleaseControl()
     if cmd == "pause":
@@ -285,8 +318,9 @@ def _command(msg: dict[str, Any], catalog: ActionCatalog, lim: CommandLimits) ->
         if deadline is not None:
             deadline = _number(deadline, "deadline_s")
             if not lim.min_deadline_s <= deadline <= lim.max_deadline_s:
-                raise CommandError(f"deadline_s must be between {lim.min_deadline_s:g} and "
-                                   f"{lim.max_deadline_s:g} seconds")
+                raise CommandError(
+                    f"deadline_s must be between {lim.min_deadline_s:g} and {lim.max_deadline_s:g} seconds"
+                )
         return SetAutonomy(level=level, deadline_s=deadline)
     if cmd == "decide":
         proposal, action = msg.get("proposal"), msg.get("action")
@@ -305,13 +339,14 @@ def _command(msg: dict[str, Any], catalog: ActionCatalog, lim: CommandLimits) ->
         if not isinstance(params, dict):
             raise CommandError(f"action {name!r}: 'params' must be an object")
         if len(json.dumps(params)) > lim.max_params_bytes:
-            raise CommandError(f"action {name!r}: parameters too large "
-                               f"(at most {lim.max_params_bytes} bytes)")
+            raise CommandError(
+                f"action {name!r}: parameters too large (at most {lim.max_params_bytes} bytes)"
+            )
         catalog.validate(name, params)
         return RunAction(name=name, params=params)
     if cmd == "stop":
         if msg.get("confirm") is not True:
-            raise CommandError("stop: needs \"confirm\": true (stopping ends the talk)")
+            raise CommandError('stop: needs "confirm": true (stopping ends the talk)')
         return Stop()
     if cmd == "seek":
         return Seek(t=_number(msg.get("t"), "t"))

@@ -29,8 +29,10 @@ def require_web_stack() -> None:
     """Raise :class:`ConsoleError` naming what to install if the console's packages are missing."""
     missing = [name for name in WEB_STACK if importlib.util.find_spec(name) is None]
     if missing:
-        raise ConsoleError(f"the operator console needs {', '.join(missing)}, which are not installed; "
-                           "install them with: pip install 'adaptive-hri[console]'")
+        raise ConsoleError(
+            f"the operator console needs {', '.join(missing)}, which are not installed; "
+            "install them with: pip install 'adaptive-hri[console]'"
+        )
 
 
 def parse_bind(value: str) -> tuple[str, int]:
@@ -40,14 +42,16 @@ def parse_bind(value: str) -> tuple[str, int]:
     host, port = DEFAULT_HOST, v
     if v.startswith("["):
         end = v.find("]")
-        if end < 0 or v[end + 1:end + 2] != ":":
+        if end < 0 or v[end + 1 : end + 2] != ":":
             raise ConfigError(f"console address {value!r}: expected [IPV6]:PORT, e.g. [::1]:{DEFAULT_PORT}")
-        host, port = v[1:end], v[end + 2:]
+        host, port = v[1:end], v[end + 2 :]
     elif ":" in v:
         host, port = v.rsplit(":", 1)
     if not port.isdigit() or not 0 <= int(port) <= 65535:
-        raise ConfigError(f"console address {value!r}: expected a port number 0..65535 "
-                          f"([HOST:]PORT, e.g. {DEFAULT_HOST}:{DEFAULT_PORT})")
+        raise ConfigError(
+            f"console address {value!r}: expected a port number 0..65535 "
+            f"([HOST:]PORT, e.g. {DEFAULT_HOST}:{DEFAULT_PORT})"
+        )
     if not host:
         raise ConfigError(f"console address {value!r}: the host is empty")
     return host, int(port)
@@ -110,8 +114,9 @@ class ConsoleConfig:
 
     def __post_init__(self) -> None:
         if self.autonomy not in AUTONOMY_LEVELS:
-            raise ConfigError(f"console autonomy {self.autonomy!r} is not one of "
-                              f"{', '.join(AUTONOMY_LEVELS)}")
+            raise ConfigError(
+                f"console autonomy {self.autonomy!r} is not one of {', '.join(AUTONOMY_LEVELS)}"
+            )
         if not 0 <= self.port <= 65535:
             raise ConfigError(f"console port {self.port} is not in 0..65535")
         if not 0 < self.confirm_deadline_s <= 3600:

@@ -95,15 +95,21 @@ class ReplayLog:
                 marks.append({"t": t, "kind": "adaptation", "label": f"adapted after talk {ev.talk + 1}"})
             if len(marks) >= MAX_MARKS:
                 break
-        return {"start": self.start, "end": self.end, "events": len(self.messages), "path": self.path,
-                "marks": marks}
+        return {
+            "start": self.start,
+            "end": self.end,
+            "events": len(self.messages),
+            "path": self.path,
+            "marks": marks,
+        }
 
 
 class ReplayCursor:
     """One browser's position in a :class:`ReplayLog` and the state there."""
 
-    def __init__(self, log: ReplayLog, tree: Mapping[str, Any] | None,
-                 limits: StateLimits | None = None) -> None:
+    def __init__(
+        self, log: ReplayLog, tree: Mapping[str, Any] | None, limits: StateLimits | None = None
+    ) -> None:
         self.log = log
         self.tree = tree
         self.limits = limits
@@ -119,7 +125,7 @@ class ReplayCursor:
             self.state = ConsoleState(self.tree, self.limits)
             self.index = 0
         apply = self.state.apply
-        for m in self.log.messages[self.index:target]:
+        for m in self.log.messages[self.index : target]:
             apply(m)
         self.index = target
         self.t = t

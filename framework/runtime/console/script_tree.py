@@ -46,10 +46,17 @@ class _Builder:
         self.n += 1
         return f"n{self.n}"
 
-    def node(self, kind: str, file: str, line: int, label: str, text: str = "",
-             children: list[Node] | None = None) -> Node:
-        out: Node = {"id": self._id(), "kind": kind, "file": file, "line": int(line), "label": label,
-                     "children": children or []}
+    def node(
+        self, kind: str, file: str, line: int, label: str, text: str = "", children: list[Node] | None = None
+    ) -> Node:
+        out: Node = {
+            "id": self._id(),
+            "kind": kind,
+            "file": file,
+            "line": int(line),
+            "label": label,
+            "children": children or [],
+        }
         if text and text != label:
             out["text"] = text
         return out
@@ -66,8 +73,9 @@ class _Builder:
         loc = step.loc
         summary = str(step.summary())
         label = str(step.label or summary)
-        node = self.node(str(step.kind), str(getattr(loc, "file", "")), int(getattr(loc, "line", 0)),
-                         label, summary)
+        node = self.node(
+            str(step.kind), str(getattr(loc, "file", "")), int(getattr(loc, "line", 0)), label, summary
+        )
         groups: list[tuple[str, list[Any]]] = list(step.children())
         if len(groups) == 1 and groups[0][0] in ("then", "steps"):
             node["children"] = self.steps(groups[0][1], depth + 1)
@@ -89,8 +97,10 @@ def script_tree(script: Any) -> dict[str, Any]:
     b = _Builder()
     file = str(getattr(script, "file", ""))
     sections = [{"title": "steps", "children": b.steps(script.steps, 0)}]
-    handlers = [b.node("handler", str(h.loc.file), int(h.loc.line), str(h.summary()),
-                       children=b.steps(h.steps, 1)) for h in getattr(script, "handlers", [])]
+    handlers = [
+        b.node("handler", str(h.loc.file), int(h.loc.line), str(h.summary()), children=b.steps(h.steps, 1))
+        for h in getattr(script, "handlers", [])
+    ]
     if handlers:
         sections.append({"title": "handlers", "children": handlers})
     activities = []
@@ -109,8 +119,12 @@ def flat_tree(steps: Iterable[tuple[str, int, str]], name: str = "", file: str =
     b = _Builder()
     seen = sorted(set(steps), key=lambda s: (s[1], s[0], s[2]))[:MAX_NODES]
     nodes = [b.node(kind, file, line, detail) for kind, line, detail in seen]
-    return {"name": name, "file": file, "flat": True,
-            "sections": [{"title": "steps seen in the log", "children": nodes}]}
+    return {
+        "name": name,
+        "file": file,
+        "flat": True,
+        "sections": [{"title": "steps seen in the log", "children": nodes}],
+    }
 
 
 class StepMatcher:
@@ -126,7 +140,8 @@ class StepMatcher:
             order = 0
             for section in tree.get("sections", []):
                 stack: list[tuple[Mapping[str, Any], list[str]]] = [
-                    (n, []) for n in reversed(section.get("children", []))]
+                    (n, []) for n in reversed(section.get("children", []))
+                ]
                 while stack:
                     node, ancestors = stack.pop()
                     nid = str(node.get("id"))

@@ -107,14 +107,18 @@ log = logging.getLogger("adaptive_hri.console")
 PROTOCOL_VERSION = 1
 #: Under a virtual clock, frames go to a browser at most this often (wall seconds).
 VIRTUAL_SEND_INTERVAL_S = 1.0
-STATIC_FILES: dict[str, str] = {"index.html": "text/html; charset=utf-8",
-                                "app.js": "text/javascript; charset=utf-8",
-                                "style.css": "text/css; charset=utf-8"}
+STATIC_FILES: dict[str, str] = {
+    "index.html": "text/html; charset=utf-8",
+    "app.js": "text/javascript; charset=utf-8",
+    "style.css": "text/css; charset=utf-8",
+}
 SECURITY_HEADERS: dict[str, str] = {
     "content-security-policy": "default-src 'self'; img-src 'self' data:; style-src 'self'; "
-                               "script-src 'self'; connect-src 'self'; frame-ancestors 'none'; "
-                               "base-uri 'none'; form-action 'self'",
-    "x-content-type-options": "nosniff", "referrer-policy": "no-referrer", "cache-control": "no-store",
+    "script-src 'self'; connect-src 'self'; frame-ancestors 'none'; "
+    "base-uri 'none'; form-action 'self'",
+    "x-content-type-options": "nosniff",
+    "referrer-policy": "no-referrer",
+    "cache-control": "no-store",
     "x-frame-options": "DENY",
 }
 
@@ -195,18 +199,26 @@ class _Headers:
         async def send_with_headers(message: AsgiMessage) -> None:
             if message["type"] == "http.response.start":
                 present = {k.lower() for k, _ in message.get("headers", [])}
-                message["headers"] = [*message.get("headers", []),
-                                      *((k, v) for k, v in self._extra if k not in present)]
+                message["headers"] = [
+                    *message.get("headers", []),
+                    *((k, v) for k, v in self._extra if k not in present),
+                ]
             await send(message)
 
         await self.app(scope, receive, send_with_headers)
 
 
 def _proposal_dict(p: Proposal) -> dict[str, Any]:
-    return {"talk": p.talk, "round": p.round, "candidates": list(p.candidates), "chosen": p.chosen,
-            "scores": {k: finite(v) for k, v in p.scores.items()},
-            "predicted": {k: {lk: finite(lv) for lk, lv in v.items()} for k, v in p.predicted.items()},
-            "module": p.module, "reason": p.reason}
+    return {
+        "talk": p.talk,
+        "round": p.round,
+        "candidates": list(p.candidates),
+        "chosen": p.chosen,
+        "scores": {k: finite(v) for k, v in p.scores.items()},
+        "predicted": {k: {lk: finite(lv) for lk, lv in v.items()} for k, v in p.predicted.items()},
+        "module": p.module,
+        "reason": p.reason,
+    }
 
 
 def _static(name: str) -> bytes:
@@ -222,8 +234,14 @@ class ConsoleServer:
     """The operator console; see the module docs. It is the planner's
     :class:`~framework.runtime.operator.OperatorHooks`."""
 
-    def __init__(self, config: ConsoleConfig | None = None, *, actions: Sequence[ActionSpec] = (),
-                 tree: Mapping[str, Any] | None = None, replay: ReplayLog | None = None) -> None:
+    def __init__(
+        self,
+        config: ConsoleConfig | None = None,
+        *,
+        actions: Sequence[ActionSpec] = (),
+        tree: Mapping[str, Any] | None = None,
+        replay: ReplayLog | None = None,
+    ) -> None:
         self.config = cfg = config or ConsoleConfig()
         self.mode: Literal["live", "replay"] = "replay" if replay is not None else "live"
         self.catalog = ActionCatalog(actions)
@@ -232,8 +250,9 @@ class ConsoleServer:
         self.interactive = cfg.interactive and replay is None and not cfg.virtual_clock
         self.state = ConsoleState(self.tree, cfg.state_limits)
         self.command_limits = CommandLimits(max_message_bytes=cfg.max_message_bytes)
-        self.token, self.token_generated = resolve_token(cfg.host, cfg.token, cfg.token_file,
-                                                         cfg.require_token)
+        self.token, self.token_generated = resolve_token(
+            cfg.host, cfg.token, cfg.token_file, cfg.require_token
+        )
         self._clients: dict[str, ClientChannel] = {}
         self._cursors: dict[str, ReplayCursor] = {}
         self._n_clients = 0
@@ -298,21 +317,29 @@ class ConsoleServer:
             sock.setblocking(False)
         except OSError as exc:
             sock.close()
-            raise ConsoleError(f"the console cannot listen on {cfg.host}:{cfg.port}: "
-                               f"{exc.strerror or exc}") from None
+            raise ConsoleError(
+                f"the console cannot listen on {cfg.host}:{cfg.port}: {exc.strerror or exc}"
+            ) from None
         self._socket = sock
         self.port = int(sock.getsockname()[1])
         self.loop = asyncio.get_running_loop()
         policy = AccessPolicy.for_bind(cfg.host, self.port, self.token, cfg.extra_hosts)
         app = _Headers(AccessMiddleware(self._app(), policy))
-        ucfg = uvicorn.Config(app, log_config=None, log_level="warning", access_log=False, lifespan="off",
-                              ws="websockets-sansio", ws_max_size=4 * cfg.max_message_bytes,
-                              ws_per_message_deflate=cfg.compress if cfg.compress is not None
-                              else not is_loopback(cfg.host),
-                              ws_ping_interval=None if cfg.virtual_clock else 20.0,
-                              ws_ping_timeout=None if cfg.virtual_clock else 20.0,
-                              timeout_graceful_shutdown=2,
-                              server_header=False, proxy_headers=False)
+        ucfg = uvicorn.Config(
+            app,
+            log_config=None,
+            log_level="warning",
+            access_log=False,
+            lifespan="off",
+            ws="websockets-sansio",
+            ws_max_size=4 * cfg.max_message_bytes,
+            ws_per_message_deflate=cfg.compress if cfg.compress is not None else not is_loopback(cfg.host),
+            ws_ping_interval=None if cfg.virtual_clock else 20.0,
+            ws_ping_timeout=None if cfg.virtual_clock else 20.0,
+            timeout_graceful_shutdown=2,
+            server_header=False,
+            proxy_headers=False,
+        )
         self._server = server = _EmbeddedServer(ucfg)
         self._task = asyncio.get_running_loop().create_task(server.serve(sockets=[sock]), name="hri-console")
         ready = asyncio.ensure_future(server.ready.wait())
@@ -459,8 +486,14 @@ class ConsoleServer:
         loop = asyncio.get_running_loop()
         self._n_proposals += 1
         now = loop.time()
-        p = _Pending(id=f"p{self._n_proposals}", proposal=proposal, level=level, started=now,
-                     deadline=self._deadline_for(level, now), future=loop.create_future())
+        p = _Pending(
+            id=f"p{self._n_proposals}",
+            proposal=proposal,
+            level=level,
+            started=now,
+            deadline=self._deadline_for(level, now),
+            future=loop.create_future(),
+        )
         self._pending = p
         self._broadcast_control()
         try:
@@ -497,11 +530,23 @@ class ConsoleServer:
 
     def stats(self) -> dict[str, Any]:
         """Counters for the host and the benchmark."""
-        return {"published": self.published, "events": self.state.events, "frames": self._frame_k,
-                "publish_errors": self.publish_errors,
-                "clients": {c.id: {"dropped": c.dropped, "resyncs": c.resyncs, "coalesced": c.coalesced,
-                                   "sent_frames": c.sent_frames, "sent_messages": c.sent_messages,
-                                   "queued": c.queued} for c in self._clients.values()}}
+        return {
+            "published": self.published,
+            "events": self.state.events,
+            "frames": self._frame_k,
+            "publish_errors": self.publish_errors,
+            "clients": {
+                c.id: {
+                    "dropped": c.dropped,
+                    "resyncs": c.resyncs,
+                    "coalesced": c.coalesced,
+                    "sent_frames": c.sent_frames,
+                    "sent_messages": c.sent_messages,
+                    "queued": c.queued,
+                }
+                for c in self._clients.values()
+            },
+        }
 
     # ================================================================== control state
     def _deadline_for(self, level: AutonomyLevel, now: float) -> float | None:
@@ -515,9 +560,18 @@ class ConsoleServer:
         if p.future.done():
             return
         loop = asyncio.get_running_loop()
-        p.future.set_result(OperatorVerdict(action=action, proposed=p.proposal.chosen, verdict=verdict,
-                                            autonomy=p.level, talk=p.proposal.talk, round=p.proposal.round,
-                                            operator=operator, waited_s=loop.time() - p.started))
+        p.future.set_result(
+            OperatorVerdict(
+                action=action,
+                proposed=p.proposal.chosen,
+                verdict=verdict,
+                autonomy=p.level,
+                talk=p.proposal.talk,
+                round=p.proposal.round,
+                operator=operator,
+                waited_s=loop.time() - p.started,
+            )
+        )
         if p.poke is not None and not p.poke.done():
             p.poke.set_result(None)
 
@@ -549,17 +603,31 @@ class ConsoleServer:
         pending = None
         if p is not None and not p.future.done():
             now = asyncio.get_running_loop().time()
-            pending = {**_proposal_dict(p.proposal), "id": p.id, "level": p.level,
-                       "waited_s": now - p.started,
-                       "deadline_in_s": None if p.deadline is None else max(0.0, p.deadline - now)}
+            pending = {
+                **_proposal_dict(p.proposal),
+                "id": p.id,
+                "level": p.level,
+                "waited_s": now - p.started,
+                "deadline_in_s": None if p.deadline is None else max(0.0, p.deadline - now),
+            }
         c = self._controller
-        return {"mode": self.mode, "interactive": self.interactive,
-                "virtual_clock": self.config.virtual_clock, "controller": c.id if c else None,
-                "controller_label": c.label if c else "", "autonomy": self._autonomy,
-                "deadline_s": self._deadline_s, "manual_timeout_s": self.config.manual_timeout_s,
-                "paused": self._paused, "at_boundary": self._at_boundary, "pending": pending,
-                "talk_running": self._talk_running(), "ended": self._ended,
-                "ended_reason": self._ended_reason, "clients": len(self._clients)}
+        return {
+            "mode": self.mode,
+            "interactive": self.interactive,
+            "virtual_clock": self.config.virtual_clock,
+            "controller": c.id if c else None,
+            "controller_label": c.label if c else "",
+            "autonomy": self._autonomy,
+            "deadline_s": self._deadline_s,
+            "manual_timeout_s": self.config.manual_timeout_s,
+            "paused": self._paused,
+            "at_boundary": self._at_boundary,
+            "pending": pending,
+            "talk_running": self._talk_running(),
+            "ended": self._ended,
+            "ended_reason": self._ended_reason,
+            "clients": len(self._clients),
+        }
 
     def _broadcast_control(self) -> None:
         if self._clients:
@@ -582,11 +650,15 @@ class ConsoleServer:
 
     # ================================================================== web app
     def _app(self) -> Starlette:
-        return Starlette(routes=[
-            Route("/", self._index), Route("/static/{name}", self._static_file),
-            Route("/api/auth", self._api_auth), Route("/api/state", self._api_state),
-            WebSocketRoute("/ws", self._ws),
-        ])
+        return Starlette(
+            routes=[
+                Route("/", self._index),
+                Route("/static/{name}", self._static_file),
+                Route("/api/auth", self._api_auth),
+                Route("/api/state", self._api_state),
+                WebSocketRoute("/ws", self._ws),
+            ]
+        )
 
     async def _index(self, request: Request) -> Response:
         return Response(_static("index.html"), media_type=STATIC_FILES["index.html"])
@@ -610,15 +682,26 @@ class ConsoleServer:
             cursor = ReplayCursor(self.replay, self.tree, self.config.state_limits)
             cursor.seek(t)
             return JSONResponse({"state": cursor.state.snapshot(), "replay": cursor.position()})
-        return JSONResponse({"state": self.state.snapshot(), "control": self._control(),
-                             "stats": self.stats()})
+        return JSONResponse(
+            {"state": self.state.snapshot(), "control": self._control(), "stats": self.stats()}
+        )
 
     def _hello(self, client: ClientChannel) -> dict[str, Any]:
-        return {"type": "hello", "protocol": PROTOCOL_VERSION, "client": client.id, "label": client.label,
-                "mode": self.mode, "title": self.config.title, "actions": self.catalog.to_list(),
-                "tree": self.tree, "limits": {"max_message_bytes": self.config.max_message_bytes,
-                                              "max_say_chars": self.command_limits.max_say_chars},
-                "timeline": self.replay.timeline() if self.replay is not None else None}
+        return {
+            "type": "hello",
+            "protocol": PROTOCOL_VERSION,
+            "client": client.id,
+            "label": client.label,
+            "mode": self.mode,
+            "title": self.config.title,
+            "actions": self.catalog.to_list(),
+            "tree": self.tree,
+            "limits": {
+                "max_message_bytes": self.config.max_message_bytes,
+                "max_say_chars": self.command_limits.max_say_chars,
+            },
+            "timeline": self.replay.timeline() if self.replay is not None else None,
+        }
 
     async def _ws(self, websocket: WebSocket) -> None:
         if self._closed or len(self._clients) >= self.config.max_clients:
@@ -635,17 +718,21 @@ class ConsoleServer:
     async def _serve_browser(self, websocket: WebSocket) -> None:
         self._n_clients += 1
         virtual = self.config.virtual_clock
-        client = ClientChannel(self._n_clients, self.config.client_queue,
-                               None if virtual else self.config.send_timeout_s,
-                               min_interval_s=VIRTUAL_SEND_INTERVAL_S if virtual else 0.0)
+        client = ClientChannel(
+            self._n_clients,
+            self.config.client_queue,
+            None if virtual else self.config.send_timeout_s,
+            min_interval_s=VIRTUAL_SEND_INTERVAL_S if virtual else 0.0,
+        )
         if self.replay is not None:
             cursor = ReplayCursor(self.replay, self.tree, self.config.state_limits)
             cursor.seek(self.replay.end)
             self._cursors[client.id] = cursor
         self._clients[client.id] = client
         client.send_direct(self._hello(client))
-        sender = asyncio.get_running_loop().create_task(client.run(websocket, self._snapshot),
-                                                        name=f"hri-console-send:{client.id}")
+        sender = asyncio.get_running_loop().create_task(
+            client.run(websocket, self._snapshot), name=f"hri-console-send:{client.id}"
+        )
         self._broadcast_control()
         bucket = _Bucket(self.config.commands_per_s, self.config.command_burst)
         try:
@@ -662,8 +749,9 @@ class ConsoleServer:
                 if text is None:
                     client.send_direct({"type": "error", "id": None, "message": "send commands as JSON text"})
                 elif not bucket.take():
-                    client.send_direct({"type": "error", "id": None,
-                                        "message": "too many commands; slow down"})
+                    client.send_direct(
+                        {"type": "error", "id": None, "message": "too many commands; slow down"}
+                    )
                 else:
                     self._handle(client, text)
         except Exception as exc:  # noqa: BLE001 - one browser's failure ends that browser only

@@ -116,11 +116,19 @@ def _tone(ev: Event) -> str:
         return {"warning": "warn", "error": "error", "debug": "dim"}.get(ev.level, "")
     if isinstance(ev, RoundEnded):
         return "warn" if ev.timed_out else ""
-    tones: dict[type, str] = {DecisionMade: "decision", ModelAdapted: "adapt", QuestionDetected: "question",
-                              FaceLost: "warn", ErrorEvent: "error", OverflowEvent: "warn",
-                              OperatorCommand: "operator", OperatorDecision: "operator"}
-    return tones.get(type(ev), "dim" if type(ev).__name__ in ("SilenceDetected", "FaceFound", "HeadMoved")
-                     else "")
+    tones: dict[type, str] = {
+        DecisionMade: "decision",
+        ModelAdapted: "adapt",
+        QuestionDetected: "question",
+        FaceLost: "warn",
+        ErrorEvent: "error",
+        OverflowEvent: "warn",
+        OperatorCommand: "operator",
+        OperatorDecision: "operator",
+    }
+    return tones.get(
+        type(ev), "dim" if type(ev).__name__ in ("SilenceDetected", "FaceFound", "HeadMoved") else ""
+    )
 
 
 class ConsoleState:
@@ -139,8 +147,17 @@ class ConsoleState:
         self.step: dict[str, Any] | None = None
         self.visits: dict[str, int] = {}
         self.recent_steps: deque[dict[str, Any]] = deque(maxlen=lim.recent_steps)
-        self.robot: dict[str, Any] = {"state": {}, "cause": "", "changed": [], "speaking": False, "text": "",
-                                      "question": False, "head": None, "gesture": None, "t": 0.0}
+        self.robot: dict[str, Any] = {
+            "state": {},
+            "cause": "",
+            "changed": [],
+            "speaking": False,
+            "text": "",
+            "question": False,
+            "head": None,
+            "gesture": None,
+            "t": 0.0,
+        }
         self.world = WorldState()
         self.perceived: dict[str, Any] = self._perceived_blank(0, -1, "idle")
         self._gaze: Counter[str] = Counter()
@@ -161,17 +178,31 @@ class ConsoleState:
         self.counters: dict[str, int] = {"events": 0, "bad": 0, "errors": 0, "bus_dropped": 0}
         self._talk = 0
         self._handlers: dict[type[Event], Callable[[float, Any], list[Op]]] = {
-            ActivityStarted: self._activity_started, ActivityFinished: self._activity_finished,
-            StepStarted: self._step_started, RoundStarted: self._round_started,
-            RoundEnded: self._round_ended, DecisionMade: self._decision_made,
-            FeedbackScored: self._feedback, OperatorDecision: self._operator_decision,
-            OperatorCommand: self._operator_command, ModelAdapted: self._model_adapted,
-            RobotStateChanged: self._robot_state, RobotSpeechStarted: self._robot_speech,
-            RobotSpeechFinished: self._robot_speech_finished, HeadMoved: self._head,
-            ActionExecuted: self._action, GazeSample: self._gaze_sample, EmotionSample: self._emotion_sample,
-            FaceFound: self._face, FaceLost: self._face, SpeechStarted: self._speech_started,
-            SpeechEnded: self._speech_ended, QuestionDetected: self._question, LogMessage: self._log,
-            ErrorEvent: self._error, OverflowEvent: self._overflow,
+            ActivityStarted: self._activity_started,
+            ActivityFinished: self._activity_finished,
+            StepStarted: self._step_started,
+            RoundStarted: self._round_started,
+            RoundEnded: self._round_ended,
+            DecisionMade: self._decision_made,
+            FeedbackScored: self._feedback,
+            OperatorDecision: self._operator_decision,
+            OperatorCommand: self._operator_command,
+            ModelAdapted: self._model_adapted,
+            RobotStateChanged: self._robot_state,
+            RobotSpeechStarted: self._robot_speech,
+            RobotSpeechFinished: self._robot_speech_finished,
+            HeadMoved: self._head,
+            ActionExecuted: self._action,
+            GazeSample: self._gaze_sample,
+            EmotionSample: self._emotion_sample,
+            FaceFound: self._face,
+            FaceLost: self._face,
+            SpeechStarted: self._speech_started,
+            SpeechEnded: self._speech_ended,
+            QuestionDetected: self._question,
+            LogMessage: self._log,
+            ErrorEvent: self._error,
+            OverflowEvent: self._overflow,
         }
 
     # ------------------------------------------------------------------ entry points
@@ -197,8 +228,12 @@ class ConsoleState:
         except Exception as exc:  # noqa: BLE001 - a bad event must never reach the producer
             self.counters["bad"] += 1
             if self.counters["bad"] in (1, 10, 100) or self.counters["bad"] % 1000 == 0:
-                log.warning("console: ignored %d event(s) it could not show, last: %s: %s",
-                            self.counters["bad"], type(exc).__name__, exc)
+                log.warning(
+                    "console: ignored %d event(s) it could not show, last: %s: %s",
+                    self.counters["bad"],
+                    type(exc).__name__,
+                    exc,
+                )
             return [("counters", dict(self.counters))]
         if ops:
             self.revision += 1
@@ -207,14 +242,24 @@ class ConsoleState:
     def snapshot(self) -> dict[str, Any]:
         """The whole state (JSON-serialisable), in the shapes of the ops."""
         return {
-            "rev": self.revision, "t": self.t, "events": self.events, "session": dict(self.session),
-            "activity": self.activity, "talks": [self.talks[k] for k in sorted(self.talks)],
-            "round": self.round, "step": self.step, "visits": dict(self.visits),
-            "recent_steps": list(self.recent_steps), "robot": self.robot, "perceived": self.perceived,
-            "decisions": list(self.decisions), "transcript": list(self.transcript),
+            "rev": self.revision,
+            "t": self.t,
+            "events": self.events,
+            "session": dict(self.session),
+            "activity": self.activity,
+            "talks": [self.talks[k] for k in sorted(self.talks)],
+            "round": self.round,
+            "step": self.step,
+            "visits": dict(self.visits),
+            "recent_steps": list(self.recent_steps),
+            "robot": self.robot,
+            "perceived": self.perceived,
+            "decisions": list(self.decisions),
+            "transcript": list(self.transcript),
             "adaptations": list(self.adaptations),
             "policy": [self._policy_payload(k) for k in sorted(self.policy)],
-            "operator": self._operator_payload(), "counters": dict(self.counters),
+            "operator": self._operator_payload(),
+            "counters": dict(self.counters),
         }
 
     # ------------------------------------------------------------------ helpers
@@ -226,33 +271,65 @@ class ConsoleState:
     def _on_line(self, t: float, actor: str, text: Text) -> None:
         """A transcript line (the terminal's wording) of the message being applied."""
         self._n_lines += 1
-        line = {"i": self._n_lines, "t": t, "actor": actor, "text": self._text(text.plain),
-                "tone": _tone(self._current) if self._current is not None else ""}
+        line = {
+            "i": self._n_lines,
+            "t": t,
+            "actor": actor,
+            "text": self._text(text.plain),
+            "tone": _tone(self._current) if self._current is not None else "",
+        }
         self.transcript.append(line)
         self._lines.append(("line", line))
 
     def _talk_entry(self, talk: int) -> dict[str, Any]:
         entry = self.talks.get(talk)
         if entry is None:
-            entry = self.talks[talk] = {"talk": talk, "name": "", "file": "", "status": "running",
-                                        "start": self.t, "end": None, "rounds": 0, "decisions": 0,
-                                        "reward_sum": 0.0, "labels": {}, "rewards": [], "overrides": 0,
-                                        "operator_decisions": 0}
+            entry = self.talks[talk] = {
+                "talk": talk,
+                "name": "",
+                "file": "",
+                "status": "running",
+                "start": self.t,
+                "end": None,
+                "rounds": 0,
+                "decisions": 0,
+                "reward_sum": 0.0,
+                "labels": {},
+                "rewards": [],
+                "overrides": 0,
+                "operator_decisions": 0,
+            }
             while len(self.talks) > self.limits.talks:
                 del self.talks[min(self.talks)]
         return entry
 
     @staticmethod
     def _perceived_blank(talk: int, rnd: int, phase: str) -> dict[str, Any]:
-        return {"talk": talk, "round": rnd, "phase": phase, "emotions": {}, "gaze": {},
-                "samples": {"gaze": 0, "emotion": 0}, "face_present": None, "user_speaking": False,
-                "last_emotion": "", "last_gaze": "", "questions": 0, "speech_s": 0.0, "observation": None}
+        return {
+            "talk": talk,
+            "round": rnd,
+            "phase": phase,
+            "emotions": {},
+            "gaze": {},
+            "samples": {"gaze": 0, "emotion": 0},
+            "face_present": None,
+            "user_speaking": False,
+            "last_emotion": "",
+            "last_gaze": "",
+            "questions": 0,
+            "speech_s": 0.0,
+            "observation": None,
+        }
 
     def _perceived_op(self) -> Op:
         p = self.perceived
         w = self.world
-        p.update(face_present=w.face_present if "face_present" in w.since else None,
-                 user_speaking=w.user_speaking, last_emotion=w.last_emotion, last_gaze=w.last_gaze)
+        p.update(
+            face_present=w.face_present if "face_present" in w.since else None,
+            user_speaking=w.user_speaking,
+            last_emotion=w.last_emotion,
+            last_gaze=w.last_gaze,
+        )
         if p["phase"] == "round":
             p["emotions"] = _shares(self._emotion)
             p["gaze"] = _shares(self._gaze)
@@ -261,8 +338,9 @@ class ConsoleState:
             p["speech_s"] = round(self._speech_s, 3)
         return ("perceived", dict(p))
 
-    def _find_decision(self, talk: int, rnd: int,
-                       pred: Callable[[dict[str, Any]], bool]) -> dict[str, Any] | None:
+    def _find_decision(
+        self, talk: int, rnd: int, pred: Callable[[dict[str, Any]], bool]
+    ) -> dict[str, Any] | None:
         d: dict[str, Any]
         for d in reversed(self.decisions):
             if d["talk"] == talk and d["round"] == rnd and pred(d):
@@ -281,8 +359,14 @@ class ConsoleState:
     def _activity_started(self, t: float, ev: ActivityStarted) -> list[Op]:
         self._talk = ev.talk
         self.matcher.reset()
-        self.activity = {"name": ev.name, "file": ev.file, "talk": ev.talk, "status": "running", "start": t,
-                         "end": None}
+        self.activity = {
+            "name": ev.name,
+            "file": ev.file,
+            "talk": ev.talk,
+            "status": "running",
+            "start": t,
+            "end": None,
+        }
         entry = self._talk_entry(ev.talk)
         entry.update(name=ev.name, file=ev.file, status="running", start=t, end=None)
         self.round = None
@@ -303,8 +387,16 @@ class ConsoleState:
         visits = 0
         if node is not None:
             visits = self.visits[node] = self.visits.get(node, 0) + 1
-        self.step = {"kind": ev.kind, "line": ev.line, "detail": self._text(ev.detail), "t": t, "node": node,
-                     "path": path, "visits": visits, "talk": self._talk}
+        self.step = {
+            "kind": ev.kind,
+            "line": ev.line,
+            "detail": self._text(ev.detail),
+            "t": t,
+            "node": node,
+            "path": path,
+            "visits": visits,
+            "talk": self._talk,
+        }
         self.recent_steps.append(self.step)
         return [("step", self.step)]
 
@@ -319,14 +411,25 @@ class ConsoleState:
     def _round_ended(self, t: float, ev: RoundEnded) -> list[Op]:
         obs = ev.observation if isinstance(ev.observation, Mapping) else {}
         start = self.round["start"] if self.round and self.round.get("round") == ev.round else None
-        self.round = {"talk": ev.talk, "round": ev.round, "state": "ended", "start": start, "end": t,
-                      "timed_out": ev.timed_out}
+        self.round = {
+            "talk": ev.talk,
+            "round": ev.round,
+            "state": "ended",
+            "start": start,
+            "end": t,
+            "timed_out": ev.timed_out,
+        }
         p = self.perceived
-        p.update(talk=ev.talk, round=ev.round, phase="ended", emotions=_finite_dict(obs.get("emotions")),
-                 gaze=_finite_dict(obs.get("gaze")),
-                 questions=int(obs.get("number_of_question_asked", self._questions) or 0),
-                 speech_s=round(self._speech_s, 3),
-                 observation={k: v for k, v in obs.items() if k not in ("emotions", "gaze")})
+        p.update(
+            talk=ev.talk,
+            round=ev.round,
+            phase="ended",
+            emotions=_finite_dict(obs.get("emotions")),
+            gaze=_finite_dict(obs.get("gaze")),
+            questions=int(obs.get("number_of_question_asked", self._questions) or 0),
+            speech_s=round(self._speech_s, 3),
+            observation={k: v for k, v in obs.items() if k not in ("emotions", "gaze")},
+        )
         entry = self._talk_entry(ev.talk)
         entry["rounds"] += 1
         return [("round", self.round), self._perceived_op(), ("talk", entry)]
@@ -338,14 +441,25 @@ class ConsoleState:
         names += [n for n in (*scores, *predicted) if n not in names]
         if ev.action not in names:
             names.append(ev.action)
-        cands: list[dict[str, Any]] = [{"name": n, "score": scores.get(n), "predicted": predicted.get(n, {})}
-                                       for n in names]
+        cands: list[dict[str, Any]] = [
+            {"name": n, "score": scores.get(n), "predicted": predicted.get(n, {})} for n in names
+        ]
         cands.sort(key=lambda c: (-(c["score"] if c["score"] is not None else -math.inf), c["name"]))
         self._n_decisions += 1
-        entry = {"id": f"d{self._n_decisions}", "talk": ev.talk, "round": ev.round, "t": t,
-                 "module": ev.module, "proposed": ev.action, "action": ev.action,
-                 "reason": self._text(ev.reason), "elapsed_ms": finite(ev.compute_ms or ev.elapsed_ms),
-                 "candidates": cands, "operator": None, "feedback": None}
+        entry = {
+            "id": f"d{self._n_decisions}",
+            "talk": ev.talk,
+            "round": ev.round,
+            "t": t,
+            "module": ev.module,
+            "proposed": ev.action,
+            "action": ev.action,
+            "reason": self._text(ev.reason),
+            "elapsed_ms": finite(ev.compute_ms or ev.elapsed_ms),
+            "candidates": cands,
+            "operator": None,
+            "feedback": None,
+        }
         self.decisions.append(entry)
         talk_entry = self._talk_entry(ev.talk)
         talk_entry["decisions"] += 1
@@ -360,11 +474,16 @@ class ConsoleState:
         return ops
 
     def _operator_decision(self, t: float, ev: OperatorDecision) -> list[Op]:
-        info = {"verdict": ev.verdict, "autonomy": ev.autonomy, "operator": self._text(ev.operator),
-                "waited_s": finite(ev.waited_s) or 0.0, "t": t}
-        entry = (self._find_decision(ev.talk, ev.round,
-                                     lambda e: e["operator"] is None and e["proposed"] == ev.proposed)
-                 or self._find_decision(ev.talk, ev.round, lambda e: e["operator"] is None))
+        info = {
+            "verdict": ev.verdict,
+            "autonomy": ev.autonomy,
+            "operator": self._text(ev.operator),
+            "waited_s": finite(ev.waited_s) or 0.0,
+            "t": t,
+        }
+        entry = self._find_decision(
+            ev.talk, ev.round, lambda e: e["operator"] is None and e["proposed"] == ev.proposed
+        ) or self._find_decision(ev.talk, ev.round, lambda e: e["operator"] is None)
         ops: list[Op] = []
         if entry is not None:
             entry["operator"] = info
@@ -383,9 +502,9 @@ class ConsoleState:
     def _feedback(self, t: float, ev: FeedbackScored) -> list[Op]:
         reward = finite(ev.reward)
         fb = {"reward": reward, "label": ev.label, "t": t}
-        entry = (self._find_decision(ev.talk, ev.round,
-                                     lambda e: e["feedback"] is None and e["action"] == ev.action)
-                 or self._find_decision(ev.talk, ev.round, lambda e: e["feedback"] is None))
+        entry = self._find_decision(
+            ev.talk, ev.round, lambda e: e["feedback"] is None and e["action"] == ev.action
+        ) or self._find_decision(ev.talk, ev.round, lambda e: e["feedback"] is None)
         ops: list[Op] = []
         by_operator = False
         if entry is not None:
@@ -405,9 +524,16 @@ class ConsoleState:
         return ops
 
     def _model_adapted(self, t: float, ev: ModelAdapted) -> list[Op]:
-        entry: dict[str, Any] = {"t": t, "talk": ev.talk, "module": ev.module, "strategy": ev.strategy,
-                                 "samples": ev.samples, "added": ev.added, "base_samples": ev.base_samples,
-                                 "compute_s": finite(ev.compute_s)}
+        entry: dict[str, Any] = {
+            "t": t,
+            "talk": ev.talk,
+            "module": ev.module,
+            "strategy": ev.strategy,
+            "samples": ev.samples,
+            "added": ev.added,
+            "base_samples": ev.base_samples,
+            "compute_s": finite(ev.compute_s),
+        }
         self.adaptations.append(entry)
         return [("adaptation", entry)]
 
@@ -484,8 +610,10 @@ class ConsoleState:
         ops: list[Op] = []
         if ev.message.startswith("session:") and not self.session["text"]:
             m = _TALKS_RE.search(ev.message)
-            self.session = {"text": self._text(ev.message[len("session:"):].strip()),
-                            "talks": int(m.group(1)) if m else None}
+            self.session = {
+                "text": self._text(ev.message[len("session:") :].strip()),
+                "talks": int(m.group(1)) if m else None,
+            }
             ops.append(("session", dict(self.session)))
         if ev.level == "error":
             self.counters["errors"] += 1

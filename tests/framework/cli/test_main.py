@@ -16,34 +16,65 @@ from tests.support.paths import ACTIVITY_SCRIPTS, REPO_ROOT
 
 SCRIPTS = ACTIVITY_SCRIPTS
 #: Modules that the commands that do not need them must not import (each costs 0.1-1 s).
-HEAVY = ("sklearn", "lightgbm", "lleaves", "matplotlib", "scipy", "durable", "aiomqtt", "cv2", "pandas",
-         "rich")
+HEAVY = (
+    "sklearn",
+    "lightgbm",
+    "lleaves",
+    "matplotlib",
+    "scipy",
+    "durable",
+    "aiomqtt",
+    "cv2",
+    "pandas",
+    "rich",
+)
 
 
 def _imported_by(*argv: str) -> set[str]:
     """The top-level packages imported by ``hri ARGV...`` (in a fresh interpreter)."""
-    code = ("import json, sys\n"
-            "from framework.cli.main import main\n"
-            "try:\n    main(sys.argv[1:])\nexcept SystemExit:\n    pass\n"
-            "sys.stdout.flush()\n"
-            "print('\\n' + json.dumps(sorted({m.split('.')[0] for m in sys.modules})))\n")
-    out = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True, timeout=120,
-                         cwd=REPO_ROOT, check=False)
+    code = (
+        "import json, sys\n"
+        "from framework.cli.main import main\n"
+        "try:\n    main(sys.argv[1:])\nexcept SystemExit:\n    pass\n"
+        "sys.stdout.flush()\n"
+        "print('\\n' + json.dumps(sorted({m.split('.')[0] for m in sys.modules})))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code, *argv],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=REPO_ROOT,
+        check=False,
+    )
     return set(json.loads(out.stdout.strip().splitlines()[-1]))
 
 
-@pytest.mark.parametrize("argv", [("--help",), ("run", "--help"),
-                                  ("validate", str(SCRIPTS / "job_interview.yaml"),
-                                   str(SCRIPTS / "museum_guide.yaml"))],
-                         ids=["help", "run-help", "validate"])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ("--help",),
+        ("run", "--help"),
+        ("validate", str(SCRIPTS / "job_interview.yaml"), str(SCRIPTS / "museum_guide.yaml")),
+    ],
+    ids=["help", "run-help", "validate"],
+)
 def test_help_and_validate_import_no_heavy_module(argv: tuple[str, ...]) -> None:
     assert _imported_by(*argv) & set(HEAVY) == set()
 
 
-def _hri(*argv: str, env: dict[str, str] | None = None,
-         timeout: float = 300) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "framework.cli.main", *argv], capture_output=True,
-                          text=True, timeout=timeout, cwd=REPO_ROOT, env=env, check=False)
+def _hri(
+    *argv: str, env: dict[str, str] | None = None, timeout: float = 300
+) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "framework.cli.main", *argv],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=REPO_ROOT,
+        env=env,
+        check=False,
+    )
 
 
 def test_output_to_a_pipe_is_plain_and_unwrapped() -> None:
@@ -89,18 +120,26 @@ def _interrupt_when(proc: subprocess.Popen[str], line_start: str) -> tuple[str, 
 
 def test_ctrl_c_while_the_parser_is_built_prints_one_line() -> None:
     # the import of a sub-command module blocks until Ctrl-C: the interrupt lands in start-up
-    code = ("import sys, time\n"
-            "import framework.cli.main as m\n"
-            "real = m.importlib.import_module\n"
-            "def slow(name, *a):\n"
-            "    if name == 'framework.cli.run_cmd':\n"
-            "        print('importing', file=sys.stderr, flush=True)\n"
-            "        time.sleep(120)\n"
-            "    return real(name, *a)\n"
-            "m.importlib.import_module = slow\n"
-            "sys.exit(m.main(['validate', 'x.yaml']))\n")
-    proc = subprocess.Popen([sys.executable, "-c", code], cwd=REPO_ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    code = (
+        "import sys, time\n"
+        "import framework.cli.main as m\n"
+        "real = m.importlib.import_module\n"
+        "def slow(name, *a):\n"
+        "    if name == 'framework.cli.run_cmd':\n"
+        "        print('importing', file=sys.stderr, flush=True)\n"
+        "        time.sleep(120)\n"
+        "    return real(name, *a)\n"
+        "m.importlib.import_module = slow\n"
+        "sys.exit(m.main(['validate', 'x.yaml']))\n"
+    )
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code],
+        cwd=REPO_ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
     out, err = _interrupt_when(proc, "importing")
     assert (proc.returncode, err) == (130, "importing\ninterrupted\n")
 
@@ -108,8 +147,15 @@ def test_ctrl_c_while_the_parser_is_built_prints_one_line() -> None:
 def test_ctrl_c_while_the_first_model_is_built_prints_no_traceback(tmp_path: Path) -> None:
     env = dict(os.environ, HRI_DATA_DIR=str(tmp_path / "data"))  # no model yet: start-up builds one
     argv = [sys.executable, "-m", "framework.cli.main", "run", str(SCRIPTS / "job_interview.yaml")]
-    proc = subprocess.Popen(argv, cwd=REPO_ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, start_new_session=True)
+    proc = subprocess.Popen(
+        argv,
+        cwd=REPO_ROOT,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
     out, err = _interrupt_when(proc, "no base dataset cached yet")
     assert proc.returncode == 130, err
     assert "Traceback" not in err and err.splitlines()[-1].startswith("interrupted")
@@ -141,7 +187,8 @@ def test_readme_says_how_to_get_hri_on_the_path_before_using_it_bare() -> None:
     text = (REPO_ROOT / "README.md").read_text(encoding="utf-8")
     blocks = re.findall(r"```bash\n(.*?)```", text, flags=re.S)
     lines = [line.strip() for block in blocks for line in block.splitlines()]
-    activate = lines.index("source .venv/bin/activate        # puts hri (and this python) on the PATH; "
-                           "'deactivate' undoes it")
+    activate = lines.index(
+        "source .venv/bin/activate        # puts hri (and this python) on the PATH; 'deactivate' undoes it"
+    )
     bare = [i for i, line in enumerate(lines) if line.startswith("hri ")]
     assert bare and min(bare) > activate  # every bare 'hri' comes after the activation

@@ -41,8 +41,10 @@ def of(messages: list[Message], kind: type) -> list[Any]:
 @pytest.fixture(scope="module")
 def interview_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
     log = tmp_path_factory.mktemp("run") / "interview.jsonl"
-    assert main(["run", str(INTERVIEW), "--decision", "random", "--seed", "3", "--log", str(log),
-                 "--quiet"]) == 0
+    assert (
+        main(["run", str(INTERVIEW), "--decision", "random", "--seed", "3", "--log", str(log), "--quiet"])
+        == 0
+    )
     return log
 
 
@@ -86,12 +88,31 @@ def test_same_seed_same_bytes_other_seed_other_bytes(tmp_path: Path, interview_l
     assert other.read_bytes() != interview_log.read_bytes()
 
 
-def test_live_transcript_and_replay_render_the_same(tmp_path: Path,
-                                                    capsys: pytest.CaptureFixture[str]) -> None:
+def test_live_transcript_and_replay_render_the_same(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     log = tmp_path / "live.jsonl"
     # with --log-timings the log has the decisions' compute times the live transcript shows
-    assert main(["run", str(INTERVIEW), "--decision", "random", "--seed", "1", "--log", str(log),
-                 "--log-timings", "--var", "candidate=Ana", "--var", 'company="ACME"']) == 0
+    assert (
+        main(
+            [
+                "run",
+                str(INTERVIEW),
+                "--decision",
+                "random",
+                "--seed",
+                "1",
+                "--log",
+                str(log),
+                "--log-timings",
+                "--var",
+                "candidate=Ana",
+                "--var",
+                'company="ACME"',
+            ]
+        )
+        == 0
+    )
     live = capsys.readouterr().out
     assert "Hello Ana, and welcome to ACME" in live
     assert "robot   asks" in live and "decide  [random" in live and "round 12:" in live
@@ -117,20 +138,24 @@ def test_timeline_png(tmp_path: Path, interview_log: Path, capsys: pytest.Captur
 
 
 @pytest.mark.parametrize("name,magic", [("t.jpg", b"\xff\xd8\xff"), ("t.svg", b"<?xml"), ("t.pdf", b"%PDF")])
-def test_timeline_writes_the_format_its_suffix_names(tmp_path: Path, interview_log: Path, name: str,
-                                                      magic: bytes) -> None:
+def test_timeline_writes_the_format_its_suffix_names(
+    tmp_path: Path, interview_log: Path, name: str, magic: bytes
+) -> None:
     assert main(["timeline", str(interview_log), "--out", str(tmp_path / name)]) == 0
     assert (tmp_path / name).read_bytes().startswith(magic)
 
 
-@pytest.mark.parametrize("name,message", [
-    ("t.bmp", "t.bmp: cannot draw a timeline into '.bmp' files (write one of: "),
-    ("timeline", "timeline: cannot draw a timeline into a file without a suffix"),
-    ("missing/dir/t.png", "no such directory"),
-])
-def test_timeline_refuses_unknown_formats_and_missing_directories(tmp_path: Path, interview_log: Path,
-                                                                  capsys: pytest.CaptureFixture[str],
-                                                                  name: str, message: str) -> None:
+@pytest.mark.parametrize(
+    "name,message",
+    [
+        ("t.bmp", "t.bmp: cannot draw a timeline into '.bmp' files (write one of: "),
+        ("timeline", "timeline: cannot draw a timeline into a file without a suffix"),
+        ("missing/dir/t.png", "no such directory"),
+    ],
+)
+def test_timeline_refuses_unknown_formats_and_missing_directories(
+    tmp_path: Path, interview_log: Path, capsys: pytest.CaptureFixture[str], name: str, message: str
+) -> None:
     assert main(["timeline", str(interview_log), "--out", str(tmp_path / name)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and message in err, err
@@ -150,8 +175,9 @@ def test_timeline_legends_sit_beside_the_tracks(interview_log: Path) -> None:
     assert fig.axes[0].get_legend() is not None
 
 
-def test_broken_log_is_reported_with_file_and_line(tmp_path: Path, interview_log: Path,
-                                                   capsys: pytest.CaptureFixture[str]) -> None:
+def test_broken_log_is_reported_with_file_and_line(
+    tmp_path: Path, interview_log: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     lines = interview_log.read_text(encoding="utf-8").splitlines()[:10]
     lines[2] = lines[2][:-5]
     lines[6] = lines[6].replace('"type":"', '"type":"Bogus', 1)
@@ -168,8 +194,9 @@ def test_broken_log_is_reported_with_file_and_line(tmp_path: Path, interview_log
 
 def test_invalid_script_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     script = tmp_path / "broken.yaml"
-    script.write_text('version: "1"\nname: broken\nsteps:\n  - say: "Hello"\n  - do: teleport\n',
-                      encoding="utf-8")
+    script.write_text(
+        'version: "1"\nname: broken\nsteps:\n  - say: "Hello"\n  - do: teleport\n', encoding="utf-8"
+    )
     log = tmp_path / "never.jsonl"
     assert main(["run", str(script), "--decision", "random", "--log", str(log)]) == 1
     err = capsys.readouterr().err
@@ -185,25 +212,50 @@ def test_unknown_decision_module_fails_clearly(capsys: pytest.CaptureFixture[str
     assert "available: fixed, mpc, random, remote" in err
 
 
-def test_unknown_script_variable_is_an_error_with_a_did_you_mean(tmp_path: Path,
-                                                                 capsys: pytest.CaptureFixture[str]) -> None:
+def test_unknown_script_variable_is_an_error_with_a_did_you_mean(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     log = tmp_path / "never.jsonl"
-    assert main(["run", str(INTERVIEW), "--decision", "random", "-q", "--log", str(log),
-                 "--var", "candidate=Ana", "--var", "candidat=Alex"]) == 2
+    assert (
+        main(
+            [
+                "run",
+                str(INTERVIEW),
+                "--decision",
+                "random",
+                "-q",
+                "--log",
+                str(log),
+                "--var",
+                "candidate=Ana",
+                "--var",
+                "candidat=Alex",
+            ]
+        )
+        == 2
+    )
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "error: unknown script variable 'candidat'; did you mean 'candidate'? " \
-                                     "(job_interview.yaml declares: company, candidate, questions)" in err
+    assert (
+        err.count("\n") == 1
+        and "error: unknown script variable 'candidat'; did you mean 'candidate'? "
+        "(job_interview.yaml declares: company, candidate, questions)"
+        in err
+    )
     assert not log.exists()
     assert main(["run", str(INTERVIEW), "--decision", "random", "-q", "--var", "candidate=Ana"]) == 0
 
 
-def test_transcript_labels_log_lines_with_their_level(tmp_path: Path,
-                                                       capsys: pytest.CaptureFixture[str]) -> None:
+def test_transcript_labels_log_lines_with_their_level(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     script = tmp_path / "levels.yaml"
-    script.write_text('version: "1"\nname: levels\nvariables:\n  n: 0\nsteps:\n'
-                      '  - log: "careful now"\n    level: warning\n  - log: "plain"\n'
-                      '  - while: "n < 100"\n    max_iterations: 3\n    steps:\n'
-                      '      - set: {n: {expr: "n + 1"}}\n', encoding="utf-8")
+    script.write_text(
+        'version: "1"\nname: levels\nvariables:\n  n: 0\nsteps:\n'
+        '  - log: "careful now"\n    level: warning\n  - log: "plain"\n'
+        '  - while: "n < 100"\n    max_iterations: 3\n    steps:\n'
+        '      - set: {n: {expr: "n + 1"}}\n',
+        encoding="utf-8",
+    )
     assert main(["run", str(script), "--decision", "random"]) == 0
     lines = capsys.readouterr().out.splitlines()
 
@@ -231,8 +283,10 @@ class Recording(DecisionModule):
 
     async def decide(self, context: DecisionContext) -> Decision:
         self.calls.append(f"decide:{context.talk}:{context.round}")
-        return Decision(action=ADAPTIVE_ACTIONS[(context.round * self.step) % len(ADAPTIVE_ACTIONS)],
-                        scores={"louder": 0.5, "nothing": 0.25})
+        return Decision(
+            action=ADAPTIVE_ACTIONS[(context.round * self.step) % len(ADAPTIVE_ACTIONS)],
+            scores={"louder": 0.5, "nothing": 0.25},
+        )
 
     async def feedback(self, feedback: Feedback) -> None:
         self.calls.append("feedback")
@@ -247,9 +301,17 @@ class Recording(DecisionModule):
 def test_talks_lifecycle_and_filtered_kwargs(tmp_path: Path) -> None:
     DECISION_MODULES.register(Recording.name, Recording, replace=True)
     try:
-        cfg = SessionConfig(script=INTERVIEW, seed=11, decision=Recording.name, decision_options={"step": 3},
-                            talks=3, persona="talkative", individual=2, transcript=False,
-                            log=tmp_path / "talks.jsonl")
+        cfg = SessionConfig(
+            script=INTERVIEW,
+            seed=11,
+            decision=Recording.name,
+            decision_options={"step": 3},
+            talks=3,
+            persona="talkative",
+            individual=2,
+            transcript=False,
+            log=tmp_path / "talks.jsonl",
+        )
         result = run_session(cfg)
     finally:
         DECISION_MODULES.unregister(Recording.name)
@@ -263,19 +325,26 @@ def test_talks_lifecycle_and_filtered_kwargs(tmp_path: Path) -> None:
     assert calls.index("end_talk:0") < calls.index("decide:1:1")
     messages = read_log(tmp_path / "talks.jsonl")
     assert [e.talk for e in of(messages, ActivityStarted)] == [0, 1, 2]
-    strategies = [e.state["gaze_strategy"] for e in of(messages, RobotStateChanged)
-                  if e.cause == "talk_start"]
+    strategies = [
+        e.state["gaze_strategy"] for e in of(messages, RobotStateChanged) if e.cause == "talk_start"
+    ]
     assert strategies == result.gaze_strategies and len(strategies) == 3
     # the same seed draws the same strategies; the script or the config may fix one
-    assert run_session(SessionConfig(script=INTERVIEW, seed=11, decision="random", talks=3,
-                                     transcript=False)).gaze_strategies == strategies
-    fixed = run_session(SessionConfig(script=INTERVIEW, seed=11, decision="random", talks=2,
-                                      transcript=False, gaze_strategy="stare"))
+    assert (
+        run_session(
+            SessionConfig(script=INTERVIEW, seed=11, decision="random", talks=3, transcript=False)
+        ).gaze_strategies
+        == strategies
+    )
+    fixed = run_session(
+        SessionConfig(
+            script=INTERVIEW, seed=11, decision="random", talks=2, transcript=False, gaze_strategy="stare"
+        )
+    )
     assert fixed.gaze_strategies == ["stare", "stare"]
 
 
-def test_decision_options_the_module_does_not_take_are_an_error(
-        capsys: pytest.CaptureFixture[str]) -> None:
+def test_decision_options_the_module_does_not_take_are_an_error(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["run", str(INTERVIEW), "--decision", "random", "--horizon", "2", "-q"]) == 2
     assert "does not take option 'horizon'" in capsys.readouterr().err
 
@@ -284,9 +353,26 @@ def test_ctrl_c_stops_cleanly_with_the_log_flushed(tmp_path: Path) -> None:
     log = tmp_path / "interrupted.jsonl"
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(
-        [sys.executable, "-m", "framework.cli.main", "run", str(INTERVIEW), "--realtime", "--speed", "10",
-         "--decision", "random", "--log", str(log)],
-        cwd=REPO_ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        [
+            sys.executable,
+            "-m",
+            "framework.cli.main",
+            "run",
+            str(INTERVIEW),
+            "--realtime",
+            "--speed",
+            "10",
+            "--decision",
+            "random",
+            "--log",
+            str(log),
+        ],
+        cwd=REPO_ROOT,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert proc.stdout is not None
         deadline = time.monotonic() + 60

@@ -49,8 +49,9 @@ def test_a_timed_out_round_is_marked_in_the_event_the_transcript_and_the_log(tmp
 def test_compute_times_are_measured_but_logged_only_with_timings(tmp_path: Path) -> None:
     plain, timed = tmp_path / "a.jsonl", tmp_path / "b.jsonl"
     for log, timings in ((plain, False), (timed, True)):
-        assert run_session(SessionConfig(script=INTERVIEW, decision="random", log=log, transcript=False,
-                                         log_timings=timings)).ok
+        assert run_session(
+            SessionConfig(script=INTERVIEW, decision="random", log=log, transcript=False, log_timings=timings)
+        ).ok
     a = [e for e in _lines(plain) if e["type"] == "DecisionMade"]
     b = [e for e in _lines(timed) if e["type"] == "DecisionMade"]
     assert len(a) == len(b) == 12
@@ -71,15 +72,36 @@ def test_adaptation_between_talks_is_published_and_shown(tmp_path: Path) -> None
     trained = train_model(ds, "lgbm", params={"n_estimators": 20, "num_leaves": 8})
     path = save_model(trained.model, tmp_path / "m.hrimodel", trained.metadata)
     log = tmp_path / "adapt.jsonl"
-    cfg = SessionConfig(script=INTERVIEW, decision="mpc", talks=2, log=log, transcript=False,
-                        decision_options={"model": str(path), "adapt": True, "base_dataset": ds})
+    cfg = SessionConfig(
+        script=INTERVIEW,
+        decision="mpc",
+        talks=2,
+        log=log,
+        transcript=False,
+        decision_options={"model": str(path), "adapt": True, "base_dataset": ds},
+    )
     assert run_session(cfg).ok
     adapted = [e for e in _lines(log) if e["type"] == "ModelAdapted"]
     assert [(e["data"]["talk"], e["data"]["added"]) for e in adapted] == [(0, 12), (1, 12)]
     assert adapted[1]["data"]["samples"] == 24 and adapted[0]["data"]["base_samples"] == 500
-    text = _render([Message("planner/adaptation", ModelAdapted(talk=0, module="mpc", strategy="retrain",
-                                                               samples=12, added=12, base_samples=500,
-                                                               compute_s=1.25), 1.0, 1)])
+    text = _render(
+        [
+            Message(
+                "planner/adaptation",
+                ModelAdapted(
+                    talk=0,
+                    module="mpc",
+                    strategy="retrain",
+                    samples=12,
+                    added=12,
+                    base_samples=500,
+                    compute_s=1.25,
+                ),
+                1.0,
+                1,
+            )
+        ]
+    )
     assert "adapted the user model after talk 1 (retrain): 12 samples" in text and "1.2 s" in text
 
 
@@ -130,8 +152,9 @@ def _waiter(lock: Path, order: list[str]) -> None:
         order.append("second")
 
 
-def test_a_missing_decision_service_is_reported_once(capsys: pytest.CaptureFixture[str],
-                                                      caplog: pytest.LogCaptureFixture) -> None:
+def test_a_missing_decision_service_is_reported_once(
+    capsys: pytest.CaptureFixture[str], caplog: pytest.LogCaptureFixture
+) -> None:
     """--decision remote without a service: every decision falls back, the transcript says so
     on each decision line, and the warning itself comes once, not once per round."""
     import logging

@@ -21,11 +21,26 @@ def data_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
-def test_train_prints_metrics_and_writes_the_model(data_file: Path, tmp_path: Path,
-                                                   capsys: pytest.CaptureFixture[str]) -> None:
+def test_train_prints_metrics_and_writes_the_model(
+    data_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     out = tmp_path / "lgbm.hrimodel"
-    rc = main(["train", "--data", str(data_file), "--model", "lgbm", "--out", str(out), "--seed", "1",
-               "--param", "n_estimators=20", "--no-progress"])
+    rc = main(
+        [
+            "train",
+            "--data",
+            str(data_file),
+            "--model",
+            "lgbm",
+            "--out",
+            str(out),
+            "--seed",
+            "1",
+            "--param",
+            "n_estimators=20",
+            "--no-progress",
+        ]
+    )
     text = capsys.readouterr().out
     assert rc == 0
     for word in ("accuracy", "macro F1", "bad", "neutral", "good", "F1", "split by simulation"):
@@ -40,19 +55,36 @@ def test_train_prints_metrics_and_writes_the_model(data_file: Path, tmp_path: Pa
     assert loaded.header["params"]["n_estimators"] == 20
 
 
-def test_train_json_with_outliers_is_reproducible(data_file: Path, tmp_path: Path,
-                                                  capsys: pytest.CaptureFixture[str]) -> None:
+def test_train_json_with_outliers_is_reproducible(
+    data_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     runs = []
     for name in ("a", "b"):
         out = tmp_path / f"{name}.hrimodel"
-        assert main(["train", "--data", str(data_file), "--model", "dt", "--outliers", "if",
-                     "--out", str(out), "--json"]) == 0
+        assert (
+            main(
+                [
+                    "train",
+                    "--data",
+                    str(data_file),
+                    "--model",
+                    "dt",
+                    "--outliers",
+                    "if",
+                    "--out",
+                    str(out),
+                    "--json",
+                ]
+            )
+            == 0
+        )
         runs.append(json.loads(capsys.readouterr().out))
         runs[-1].pop("out"), runs[-1].pop("train_seconds")
     assert runs[0] == runs[1]
     assert runs[0]["outliers_removed"] > 0
-    assert (tmp_path / "a.hrimodel").read_bytes().split(b"\n", 2)[2] == \
-        (tmp_path / "b.hrimodel").read_bytes().split(b"\n", 2)[2]
+    assert (tmp_path / "a.hrimodel").read_bytes().split(b"\n", 2)[2] == (
+        tmp_path / "b.hrimodel"
+    ).read_bytes().split(b"\n", 2)[2]
 
 
 def test_split_keeps_simulations_together(data_file: Path) -> None:
@@ -68,13 +100,17 @@ def test_split_keeps_simulations_together(data_file: Path) -> None:
     assert all(abs(share[k] - overall[k]) < 0.05 for k in share)  # stratified
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["--model", "nope"], "unknown user model 'nope'"),
-    (["--model", "rf", "--param", "n_trees=3"], "does not take option 'n_trees'"),
-    (["--model", "rf", "--param", "oops"], "expected NAME=VALUE"),
-])
-def test_train_user_errors(data_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str],
-                           argv: list[str], message: str) -> None:
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--model", "nope"], "unknown user model 'nope'"),
+        (["--model", "rf", "--param", "n_trees=3"], "does not take option 'n_trees'"),
+        (["--model", "rf", "--param", "oops"], "expected NAME=VALUE"),
+    ],
+)
+def test_train_user_errors(
+    data_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], argv: list[str], message: str
+) -> None:
     rc = main(["train", "--data", str(data_file), "--out", str(tmp_path / "m"), *argv])
     err = capsys.readouterr().err
     assert rc == 2 and message in err and "Traceback" not in err
@@ -88,8 +124,9 @@ def test_train_on_a_bad_dataset(tmp_path: Path, capsys: pytest.CaptureFixture[st
     assert rc == 2 and "bad.csv" in err and "Traceback" not in err
 
 
-def test_default_model_cache_is_built_once_under_concurrency(tmp_path: Path,
-                                                             monkeypatch: pytest.MonkeyPatch) -> None:
+def test_default_model_cache_is_built_once_under_concurrency(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     from framework.app.bootstrap import ensure_default_model
     from framework.core.paths import data_dir
 

@@ -45,20 +45,23 @@ async def settle(bus: EventBus, rounds: int = 20) -> None:
 
 
 # ----------------------------------------------------------------------------- wildcards
-@pytest.mark.parametrize(("pattern", "topic", "expected"), [
-    ("perception/+/gaze", "perception/sim/gaze", True),
-    ("perception/+/gaze", "perception/camera/gaze", True),
-    ("perception/+/gaze", "perception/sim/emotion", False),
-    ("perception/+/gaze", "perception/sim/x/gaze", False),
-    ("perception/#", "perception/sim/gaze", True),
-    ("perception/#", "perception", True),
-    ("perception/#", "robot/pepper/state", False),
-    ("#", "system/error", True),
-    ("+/+/state", "robot/pepper/state", True),
-    ("+", "robot/pepper", False),
-    ("robot/pepper/state", "robot/pepper/state", True),
-    ("robot/pepper", "robot/pepper/state", False),
-])
+@pytest.mark.parametrize(
+    ("pattern", "topic", "expected"),
+    [
+        ("perception/+/gaze", "perception/sim/gaze", True),
+        ("perception/+/gaze", "perception/camera/gaze", True),
+        ("perception/+/gaze", "perception/sim/emotion", False),
+        ("perception/+/gaze", "perception/sim/x/gaze", False),
+        ("perception/#", "perception/sim/gaze", True),
+        ("perception/#", "perception", True),
+        ("perception/#", "robot/pepper/state", False),
+        ("#", "system/error", True),
+        ("+/+/state", "robot/pepper/state", True),
+        ("+", "robot/pepper", False),
+        ("robot/pepper/state", "robot/pepper/state", True),
+        ("robot/pepper", "robot/pepper/state", False),
+    ],
+)
 def test_wildcard_matching(pattern: str, topic: str, expected: bool) -> None:
     assert matches(pattern, topic) is expected
 
@@ -87,8 +90,11 @@ def test_bus_routes_by_wildcard() -> None:
 
     got = run(main())
     assert got["perception/+/gaze"] == ["perception/sim/gaze", "perception/camera/gaze"]
-    assert got["perception/#"] == ["perception/sim/gaze", "perception/camera/gaze",
-                                   "perception/sim/speech_started"]
+    assert got["perception/#"] == [
+        "perception/sim/gaze",
+        "perception/camera/gaze",
+        "perception/sim/speech_started",
+    ]
     assert got["#"] == got["perception/#"] + ["planner/log"]
     assert got["robot/#"] == []
 
@@ -151,8 +157,11 @@ def test_failing_subscriber_publishes_error_and_others_continue() -> None:
     good, bad_seen, errors = run(main())
     assert good == [1, 2, 3, 4, 5, 6]
     assert bad_seen == [1, 2, 3, 4, 5, 6]  # the failing handler keeps receiving
-    assert [e.message for e in errors] == ["RuntimeError: boom 2", "RuntimeError: boom 4",
-                                           "RuntimeError: boom 6"]
+    assert [e.message for e in errors] == [
+        "RuntimeError: boom 2",
+        "RuntimeError: boom 4",
+        "RuntimeError: boom 6",
+    ]
     assert all(e.source == "bad-one" and e.topic_of_event == "perception/sim/gaze" for e in errors)
 
 
@@ -333,14 +342,17 @@ def test_json_round_trip_of_every_event_type(name: str) -> None:
         assert d["type"] == name and d["v"] == 1 and d["t"] == 12.345678
 
 
-@pytest.mark.parametrize(("text", "fragment"), [
-    ("not json", "not JSON"),
-    ('{"v": 2, "type": "GazeSample", "data": {}}', "version 2"),
-    ('{"v": 1, "type": "Nope", "data": {}}', "unknown event type 'Nope'"),
-    ('{"v": 1, "type": "GazeSample", "data": {"bogus": 1}}', "unknown fields ['bogus']"),
-    ('{"v": 1, "type": "GazeSample", "data": []}', "'data' must be an object"),
-    ("[1, 2]", "envelope must be a JSON object"),
-])
+@pytest.mark.parametrize(
+    ("text", "fragment"),
+    [
+        ("not json", "not JSON"),
+        ('{"v": 2, "type": "GazeSample", "data": {}}', "version 2"),
+        ('{"v": 1, "type": "Nope", "data": {}}', "unknown event type 'Nope'"),
+        ('{"v": 1, "type": "GazeSample", "data": {"bogus": 1}}', "unknown fields ['bogus']"),
+        ('{"v": 1, "type": "GazeSample", "data": []}', "'data' must be an object"),
+        ("[1, 2]", "envelope must be a JSON object"),
+    ],
+)
 def test_bad_envelopes_are_rejected(text: str, fragment: str) -> None:
     with pytest.raises(EventError, match=None) as info:
         Message.from_json(text)

@@ -16,10 +16,23 @@ from framework.learning.user_models.base import USER_MODELS
 class Greeter(Plugin):
     name = "greeter"
 
-    def __init__(self, greeting: str = "hello", times: int = 1, ratio: float = 0.5, loud: bool = False,
-                 seed: int = 0, target: Any = REQUIRED) -> None:
+    def __init__(
+        self,
+        greeting: str = "hello",
+        times: int = 1,
+        ratio: float = 0.5,
+        loud: bool = False,
+        seed: int = 0,
+        target: Any = REQUIRED,
+    ) -> None:
         self.greeting, self.times, self.ratio, self.loud, self.seed, self.target = (
-            greeting, times, ratio, loud, seed, target)
+            greeting,
+            times,
+            ratio,
+            loud,
+            seed,
+            target,
+        )
 
 
 @pytest.fixture
@@ -30,8 +43,14 @@ def registry() -> Registry[type[Greeter]]:
 
 
 def test_defaults_are_declared_once_from_the_constructor() -> None:
-    assert dict(Greeter.defaults) == {"greeting": "hello", "times": 1, "ratio": 0.5, "loud": False,
-                                      "seed": 0, "target": REQUIRED}
+    assert dict(Greeter.defaults) == {
+        "greeting": "hello",
+        "times": 1,
+        "ratio": 0.5,
+        "loud": False,
+        "seed": 0,
+        "target": REQUIRED,
+    }
 
 
 def test_build_merges_defaults_provided_and_options(registry: Registry[type[Greeter]]) -> None:
@@ -42,16 +61,23 @@ def test_build_merges_defaults_provided_and_options(registry: Registry[type[Gree
     assert registry.build("greeter", {"ratio": 2, "target": "x"}).ratio == 2  # an int is a number
 
 
-@pytest.mark.parametrize(("options", "message"), [
-    ({"tims": 2, "target": "x"}, "greeter 'greeter' does not take option 'tims'; did you mean 'times'? "
-                                 "(it takes: greeting, loud, ratio, seed, target, times)"),
-    ({"times": "2", "target": "x"}, "greeter 'greeter': option 'times' must be an integer (got '2')"),
-    ({"times": True, "target": "x"}, "greeter 'greeter': option 'times' must be an integer (got True)"),
-    ({"loud": 1, "target": "x"}, "greeter 'greeter': option 'loud' must be true or false (got 1)"),
-    ({}, "greeter 'greeter' needs option(s) target"),
-])
-def test_bad_options_are_one_line_errors(registry: Registry[type[Greeter]], options: dict[str, Any],
-                                         message: str) -> None:
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        (
+            {"tims": 2, "target": "x"},
+            "greeter 'greeter' does not take option 'tims'; did you mean 'times'? "
+            "(it takes: greeting, loud, ratio, seed, target, times)",
+        ),
+        ({"times": "2", "target": "x"}, "greeter 'greeter': option 'times' must be an integer (got '2')"),
+        ({"times": True, "target": "x"}, "greeter 'greeter': option 'times' must be an integer (got True)"),
+        ({"loud": 1, "target": "x"}, "greeter 'greeter': option 'loud' must be true or false (got 1)"),
+        ({}, "greeter 'greeter' needs option(s) target"),
+    ],
+)
+def test_bad_options_are_one_line_errors(
+    registry: Registry[type[Greeter]], options: dict[str, Any], message: str
+) -> None:
     with pytest.raises(ConfigError) as info:
         registry.build("greeter", options)
     assert str(info.value) == message

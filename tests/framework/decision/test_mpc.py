@@ -60,12 +60,19 @@ def _contexts(ds: Any, n: int) -> list[DecisionContext]:
     for i in np.linspace(0, len(ds) - 1, n).astype(int):
         row = ds.X[i]
         obs = RoundObservation(
-            time_from_last_question=row[0], number_of_question_asked=int(row[1]),
-            time_from_last_event=row[2], silence_detected=int(row[3]), user_speech_time=row[4],
-            emotions={e: row[5 + j] for j, e in enumerate(("angry", "disgust", "fear", "happy", "sad",
-                                                           "surprise", "neutral"))},
-            gaze={g: row[12 + j] for j, g in enumerate(("contact", "down", "up", "left", "right",
-                                                        "diagonal"))})
+            time_from_last_question=row[0],
+            number_of_question_asked=int(row[1]),
+            time_from_last_event=row[2],
+            silence_detected=int(row[3]),
+            user_speech_time=row[4],
+            emotions={
+                e: row[5 + j]
+                for j, e in enumerate(("angry", "disgust", "fear", "happy", "sad", "surprise", "neutral"))
+            },
+            gaze={
+                g: row[12 + j] for j, g in enumerate(("contact", "down", "up", "left", "right", "diagonal"))
+            },
+        )
         robot = ExpressiveState(volume=("low", "normal", "high")[i % 3], gaze=bool(i % 2))
         out.append(DecisionContext(obs, robot, round=int(i % 12)))
     return out
@@ -84,8 +91,9 @@ def test_h1_picks_the_argmax_in_one_batched_call(trained: Any) -> None:
         assert d.action == ADAPTIVE_ACTIONS[int(np.argmax(expected))]
         assert set(d.scores) == set(ADAPTIVE_ACTIONS) == set(d.predicted)
         assert np.allclose([d.scores[a] for a in ADAPTIVE_ACTIONS], expected, atol=1e-6)
-        assert np.allclose([[d.predicted[a][lab] for lab in LABELS] for a in ADAPTIVE_ACTIONS], proba,
-                           atol=1e-6)
+        assert np.allclose(
+            [[d.predicted[a][lab] for lab in LABELS] for a in ADAPTIVE_ACTIONS], proba, atol=1e-6
+        )
         assert d.plan == ()
 
 
@@ -103,8 +111,14 @@ def test_candidate_subsets_and_other_costs(trained: Any) -> None:
     assert custom.action == ADAPTIVE_ACTIONS[int(np.argmin(bad))]
 
 
-def _brute_force(model: UserModel, tm: TransitionModel, state: np.ndarray, cands: tuple[str, ...],
-                 horizon: int, discount: float) -> tuple[tuple[str, ...], float]:
+def _brute_force(
+    model: UserModel,
+    tm: TransitionModel,
+    state: np.ndarray,
+    cands: tuple[str, ...],
+    horizon: int,
+    discount: float,
+) -> tuple[tuple[str, ...], float]:
     """Independent reference: every sequence scored on its own, one row at a time."""
     cost = QualityCost()
     best: tuple[tuple[str, ...], float] | None = None
@@ -113,7 +127,7 @@ def _brute_force(model: UserModel, tm: TransitionModel, state: np.ndarray, cands
         for d, a in enumerate(seq):
             ai = np.array([ADAPTIVE_ACTIONS.index(a)])
             p = model.predict_proba(np.hstack([s, ai[:, None].astype(float)]))
-            value += discount ** d * float(cost(p, s, None, None)[0])  # type: ignore[arg-type]
+            value += discount**d * float(cost(p, s, None, None)[0])  # type: ignore[arg-type]
             s = tm.predict(s, ai)
         if best is None or value > best[1] + 1e-12:
             best = (seq, value)
@@ -128,8 +142,9 @@ def test_beam_search_agrees_with_exhaustive_search(trained: Any, horizon: int) -
     for ctx in _contexts(ds, 6):
         ref_seq, ref_value = _brute_force(model, tm, ctx.state, cands, horizon, 0.9)
         exhaustive = plan(model, ctx.state, cands, horizon=horizon, transition=tm, beam_width=None)
-        covering = plan(model, ctx.state, cands, horizon=horizon, transition=tm,
-                        beam_width=len(cands) ** (horizon - 1))
+        covering = plan(
+            model, ctx.state, cands, horizon=horizon, transition=tm, beam_width=len(cands) ** (horizon - 1)
+        )
         for p in (exhaustive, covering):
             assert tuple(ADAPTIVE_ACTIONS[i] for i in p.sequence) == ref_seq
             assert p.value == pytest.approx(ref_value, abs=1e-9)
@@ -189,8 +204,9 @@ def test_decide_never_suspends_and_registry_kwargs(trained: Any, tmp_path: Any) 
     model, _, ds = trained
     path = save_model(model, tmp_path / "m.hrimodel", {"transition": TransitionModel().fit(ds).to_dict()})
     factory = DECISION_MODULES.get("mpc")
-    mpc = factory(seed=1, bus=None, clock=None, person="p1", model=path, horizon=2, adapt=False,
-                  objective="labels")
+    mpc = factory(
+        seed=1, bus=None, clock=None, person="p1", model=path, horizon=2, adapt=False, objective="labels"
+    )
     ctx = _contexts(ds, 1)[0]
     coro = mpc.decide(ctx)
     with pytest.raises(StopIteration) as stop:
@@ -301,8 +317,9 @@ def test_labels_objective_has_positive_cycles_levels_objective_has_none() -> Non
             if s0.apply(a).apply(b) != s0 or s0.apply(a) == s0:
                 continue
             cycle = plan_value(table, SPACE, int(start), (a, b), rounds_left=2, change_cost=0.0)
-            still = plan_value(table, SPACE, int(start), ("nothing", "nothing"), rounds_left=2,
-                               change_cost=0.0)
+            still = plan_value(
+                table, SPACE, int(start), ("nothing", "nothing"), rounds_left=2, change_cost=0.0
+            )
             assert cycle <= still + 1e-12 or table[SPACE.index(s0.apply(a)), 1] > table[start, 0]
 
 
@@ -338,9 +355,11 @@ def test_longer_horizons_never_worse_where_greedy_is_optimal() -> None:
 
 def _xor_table(alone: float = -0.5) -> np.ndarray:
     """Vivid gestures liked only with fast speech, each alone disliked: greedy stays put."""
+
     def comfort(s: ExpressiveState) -> float:
         vivid, fast = s.gesture_style == "vivid", s.speech_rate == "high"
         return 1.0 if vivid and fast else alone if vivid or fast else 0.0
+
     return _table(comfort)
 
 
@@ -363,16 +382,26 @@ def test_dynamic_programming_equals_exhaustive_enumeration(horizon: int) -> None
         start = int(rng.integers(N_ROBOT_STATES))
         cands = ADAPTIVE_ACTIONS if trial % 2 else tuple(rng.choice(ADAPTIVE_ACTIONS, 6, replace=False))
         left = (None, 1, 2, 5, 12)[trial % 5]
-        kw = {"horizon": horizon, "rounds_left": left, "discount": (0.9, 1.0)[trial % 2],
-              "change_cost": (0.0, 0.05)[trial % 2]}
+        kw = {
+            "horizon": horizon,
+            "rounds_left": left,
+            "discount": (0.9, 1.0)[trial % 2],
+            "change_cost": (0.0, 0.05)[trial % 2],
+        }
         dp = plan_levels(table, SPACE, start, cands, **kw)
         ex = plan_levels_exhaustive(table, SPACE, start, cands, **kw)
         assert dp.sequence == ex.sequence
         assert dp.value == pytest.approx(ex.value, abs=1e-9)
         assert np.allclose(dp.first_scores, ex.first_scores)
-        assert plan_value(table, SPACE, start, [ADAPTIVE_ACTIONS[i] for i in dp.sequence],
-                          rounds_left=left, discount=kw["discount"],
-                          change_cost=kw["change_cost"]) == pytest.approx(dp.value)
+        assert plan_value(
+            table,
+            SPACE,
+            start,
+            [ADAPTIVE_ACTIONS[i] for i in dp.sequence],
+            rounds_left=left,
+            discount=kw["discount"],
+            change_cost=kw["change_cost"],
+        ) == pytest.approx(dp.value)
 
 
 def test_horizon_is_clipped_to_the_rounds_left() -> None:
@@ -406,8 +435,14 @@ def test_mpc_levels_module(trained: Any) -> None:
         assert counting.calls == 1 and counting.rows == len(ADAPTIVE_ACTIONS)
         assert len(d.plan) == 2 and d.plan[0] == d.action and "levels" in d.reason
         space = robot_space(ctx.robot_state.gaze_strategy)
-        ref = plan_levels_exhaustive(mpc.level_table(ctx12), space, space.index(ctx.robot_state),
-                                     ADAPTIVE_ACTIONS, horizon=3, rounds_left=2)
+        ref = plan_levels_exhaustive(
+            mpc.level_table(ctx12),
+            space,
+            space.index(ctx.robot_state),
+            ADAPTIVE_ACTIONS,
+            horizon=3,
+            rounds_left=2,
+        )
         assert d.plan == tuple(ADAPTIVE_ACTIONS[i] for i in ref.sequence)
     with pytest.raises(ConfigError, match="level model"):
         decide_now(MPCDecision(model=model, horizon=2), _contexts(ds, 1)[0])
@@ -415,8 +450,10 @@ def test_mpc_levels_module(trained: Any) -> None:
         decide_now(MPCDecision(model=model, objective="fun"), _contexts(ds, 1)[0])
     # talk_rounds stands in for an unknown rounds_left (round 12 of 12: one decision left)
     last = DecisionContext(ctx.observation, ctx.robot_state, round=12)
-    assert len(decide_now(MPCDecision(model=model, horizon=3, level_model=level, talk_rounds=12),
-                          last).plan) == 1
+    assert (
+        len(decide_now(MPCDecision(model=model, horizon=3, level_model=level, talk_rounds=12), last).plan)
+        == 1
+    )
     risky = MPCDecision(model=model, horizon=2, level_model=level, risk=1.0)
     assert np.all(risky.level_table(last) <= mpc.level_table(last) + 1e-12)
 
@@ -452,8 +489,13 @@ def test_level_model_learns_an_interaction_and_round_trips() -> None:
 
 def test_adaptation_refits_the_level_model(trained: Any) -> None:
     model, _, ds = trained
-    mpc = MPCDecision(model=model, horizon=2, adapt=True, base_dataset=ds,
-                      adapt_options={"base_samples": 50, "exploration": 0.0})
+    mpc = MPCDecision(
+        model=model,
+        horizon=2,
+        adapt=True,
+        base_dataset=ds,
+        adapt_options={"base_samples": 50, "exploration": 0.0},
+    )
     mpc.prepare()
     before = mpc._level
     for ctx in _contexts(ds, 12):

@@ -57,8 +57,15 @@ def test_every_step_kind_and_option_is_in_the_schema() -> None:
 
 
 #: Scripts of the broken corpus whose mistakes are structural: the schema refuses them too.
-STRUCTURALLY_BROKEN = ("wrong_types.yaml", "missing_field.yaml", "missing_steps.yaml", "wrong_version.yaml",
-                       "unknown_event.yaml", "unknown_action.yaml", "wrong_param_type.yaml")
+STRUCTURALLY_BROKEN = (
+    "wrong_types.yaml",
+    "missing_field.yaml",
+    "missing_steps.yaml",
+    "wrong_version.yaml",
+    "unknown_event.yaml",
+    "unknown_action.yaml",
+    "wrong_param_type.yaml",
+)
 
 
 @pytest.mark.parametrize("name", STRUCTURALLY_BROKEN)
@@ -84,8 +91,10 @@ NEGATIVE: list[tuple[str, str]] = [
     ("unknown top-level key", "stpes: []\nsteps: []\n"),
     ("missing steps", "description: no steps\n"),
     ("handler without on", "handlers:\n  - name: h\n    steps: []\nsteps: []\n"),
-    ("bad handler mode",
-     "handlers:\n  - name: h\n    on: face_found\n    mode: later\n    steps: []\nsteps: []\n"),
+    (
+        "bad handler mode",
+        "handlers:\n  - name: h\n    on: face_found\n    mode: later\n    steps: []\nsteps: []\n",
+    ),
     ("unknown key in a sub-activity", "activities:\n  a:\n    stesp: []\n    steps: []\nsteps: []\n"),
     ("bad variable name", "variables:\n  2x: 1\nsteps: []\n"),
     ("missing version", "steps: []\n"),

@@ -38,10 +38,17 @@ def test_job_interview_structure() -> None:
 def test_describe_renders_tree_without_robot() -> None:
     text = load_script(SCRIPTS / "museum_guide.yaml").describe()
     assert text.splitlines()[0].startswith("museum_guide (format version 1)")
-    for piece in ("├── handlers", "visitor_question: on question_detected (interrupt)",
-                  "visitor_looks_away: on gaze_sample (parallel)", "loop over exhibits as exhibit",
-                  "run present_exhibit", "include common/farewell.yaml", "steps of common/farewell.yaml",
-                  "run wave_goodbye", "if perception.emotion.happy > 0.3"):
+    for piece in (
+        "├── handlers",
+        "visitor_question: on question_detected (interrupt)",
+        "visitor_looks_away: on gaze_sample (parallel)",
+        "loop over exhibits as exhibit",
+        "run present_exhibit",
+        "include common/farewell.yaml",
+        "steps of common/farewell.yaml",
+        "run wave_goodbye",
+        "if perception.emotion.happy > 0.3",
+    ):
         assert piece in text, piece
 
 
@@ -58,10 +65,13 @@ def test_include_merges_activities_and_variable_defaults() -> None:
 
 
 def test_duplicate_activity_across_includes(tmp_path: Path) -> None:
-    (tmp_path / "lib.yaml").write_text('version: "1"\nname: lib\nactivities:\n  greet:\n    - say: hi\n'
-                                       'steps: []\n')
-    (tmp_path / "main.yaml").write_text('version: "1"\nname: main\nactivities:\n  greet:\n    - say: hello\n'
-                                        'steps:\n  - include: lib.yaml\n  - run: greet\n')
+    (tmp_path / "lib.yaml").write_text(
+        'version: "1"\nname: lib\nactivities:\n  greet:\n    - say: hi\nsteps: []\n'
+    )
+    (tmp_path / "main.yaml").write_text(
+        'version: "1"\nname: main\nactivities:\n  greet:\n    - say: hello\n'
+        "steps:\n  - include: lib.yaml\n  - run: greet\n"
+    )
     with pytest.raises(ValidationError) as info:
         load_script(tmp_path / "main.yaml")
     [p] = info.value.problems
@@ -71,8 +81,9 @@ def test_duplicate_activity_across_includes(tmp_path: Path) -> None:
 
 def test_same_file_included_twice_is_loaded_once(tmp_path: Path) -> None:
     (tmp_path / "part.yaml").write_text('version: "1"\nname: part\nsteps:\n  - say: part\n')
-    (tmp_path / "main.yaml").write_text('version: "1"\nname: main\nsteps:\n  - include: part.yaml\n'
-                                        '  - include: ./part.yaml\n')
+    (tmp_path / "main.yaml").write_text(
+        'version: "1"\nname: main\nsteps:\n  - include: part.yaml\n  - include: ./part.yaml\n'
+    )
     s = load_script(tmp_path / "main.yaml")
     a, b = s.steps
     assert isinstance(a, IncludeStep) and isinstance(b, IncludeStep) and a.script is b.script
@@ -80,41 +91,51 @@ def test_same_file_included_twice_is_loaded_once(tmp_path: Path) -> None:
 
 def test_bare_decide_and_shorthands(tmp_path: Path) -> None:
     f = tmp_path / "s.yaml"
-    f.write_text('version: 1\nname: s\nsteps:\n  - decide\n  - say: 42\n  - wait: "{pause}"\n'
-                 'variables:\n  pause: 2\n')
+    f.write_text(
+        'version: 1\nname: s\nsteps:\n  - decide\n  - say: 42\n  - wait: "{pause}"\nvariables:\n  pause: 2\n'
+    )
     s = load_script(f)
     assert isinstance(s.steps[0], DecideStep) and isinstance(s.steps[1], SayStep)
     assert s.steps[1].text.source == "42"
 
 
-@pytest.mark.parametrize("source,env,value", [
-    ("perception.emotion.happy > 0.3 and round < "
-     "6", {"perception": {"emotion": {"happy": 0.5}}, "round": 2}, True),
-    ("0 < x <= 1", {"x": 1}, True),
-    ("name in ['a', 'b'] or not flag", {"name": "c", "flag": True}, False),
-    ("len(items) * 2 + items[1] % 3", {"items": [5, 7]}, 5),
-    ("contains(lower(text), 'hint')", {"text": "A HINT please"}, True),
-    ("d['k'] == null", {"d": {"k": None}}, True),
-    ("true and max(1, 2) == 2", {}, True),
-])
+@pytest.mark.parametrize(
+    "source,env,value",
+    [
+        (
+            "perception.emotion.happy > 0.3 and round < 6",
+            {"perception": {"emotion": {"happy": 0.5}}, "round": 2},
+            True,
+        ),
+        ("0 < x <= 1", {"x": 1}, True),
+        ("name in ['a', 'b'] or not flag", {"name": "c", "flag": True}, False),
+        ("len(items) * 2 + items[1] % 3", {"items": [5, 7]}, 5),
+        ("contains(lower(text), 'hint')", {"text": "A HINT please"}, True),
+        ("d['k'] == null", {"d": {"k": None}}, True),
+        ("true and max(1, 2) == 2", {}, True),
+    ],
+)
 def test_conditions_evaluate(source: str, env: dict[str, Any], value: Any) -> None:
     assert Expression.parse(source).evaluate(env) == value
 
 
-@pytest.mark.parametrize("source,message", [
-    ("__import__('os').system('x')", "only plain function calls are allowed"),
-    ("__import__('os')", "unknown function '__import__'"),
-    ("open('/etc/passwd')", "unknown function 'open'"),
-    ("x.__class__", None),
-    ("2 ** 100000", "operator '**' is not allowed"),
-    ("(lambda: 1)()", "only plain function calls are allowed"),
-    ("lambda: 1", "Lambda is not allowed in an expression"),
-    ("[x for x in y]", "ListComp is not allowed in an expression"),
-    ("a if b else c", "'x if c else y' is not allowed; use an if step"),
-    ("x is None", "'is' comparisons are not allowed; use == or !="),
-    ("a[1:2]", "slices are not allowed"),
-    ("round >", "syntax error"),
-])
+@pytest.mark.parametrize(
+    "source,message",
+    [
+        ("__import__('os').system('x')", "only plain function calls are allowed"),
+        ("__import__('os')", "unknown function '__import__'"),
+        ("open('/etc/passwd')", "unknown function 'open'"),
+        ("x.__class__", None),
+        ("2 ** 100000", "operator '**' is not allowed"),
+        ("(lambda: 1)()", "only plain function calls are allowed"),
+        ("lambda: 1", "Lambda is not allowed in an expression"),
+        ("[x for x in y]", "ListComp is not allowed in an expression"),
+        ("a if b else c", "'x if c else y' is not allowed; use an if step"),
+        ("x is None", "'is' comparisons are not allowed; use == or !="),
+        ("a[1:2]", "slices are not allowed"),
+        ("round >", "syntax error"),
+    ],
+)
 def test_conditions_reject_unsafe_code(source: str, message: str | None) -> None:
     if message is None:  # parses, but cannot reach Python attributes at run time
         with pytest.raises(ExpressionError, match="has no key '__class__'"):
@@ -163,7 +184,8 @@ def test_cli_schema_prints_json_with_actions(capsys: pytest.CaptureFixture[str],
         "    parameters = {'type': 'object', 'properties': {'arm': {'enum': ['left', 'right']}},\n"
         "                  'additionalProperties': False}\n"
         "    async def execute(self, ctx, params):\n"
-        "        return None\n")
+        "        return None\n"
+    )
     out = tmp_path / "schema.json"
     from framework.interaction.action import ACTIONS
 
@@ -175,18 +197,26 @@ def test_cli_schema_prints_json_with_actions(capsys: pytest.CaptureFixture[str],
         script = tmp_path / "s.yaml"
         script.write_text('version: "1"\nname: s\nsteps:\n  - do: wave_test_schema\n    params: {arm: up}\n')
         assert main(["validate", str(script)]) == 1  # the plug-in is registered in this process now
-        assert capsys.readouterr().out.strip().endswith(
-            "s.yaml:5:19: action 'wave_test_schema': parameter 'arm': 'up' is not one of ['left', 'right']")
+        assert (
+            capsys.readouterr()
+            .out.strip()
+            .endswith(
+                "s.yaml:5:19: action 'wave_test_schema': parameter 'arm': "
+                "'up' is not one of ['left', 'right']"
+            )
+        )
     finally:
         ACTIONS.unregister("wave_test_schema")
 
 
 def test_describe_shows_step_names_loop_variables_and_yaml_values(tmp_path: Path) -> None:
     f = tmp_path / "tree.yaml"
-    f.write_text('version: "1"\nname: tree\nvariables:\n  flag: true\n  nothing: null\nsteps:\n'
-                 '  - name: greeting\n    say: "Hello"\n  - repeat: 3\n    as: k\n    steps:\n'
-                 '      - name: count\n        say: "{k}"\n  - set: {done: false, items: [true, 1.5]}\n'
-                 '  - while: "flag"\n    max_iterations: 2\n    steps: []\n')
+    f.write_text(
+        'version: "1"\nname: tree\nvariables:\n  flag: true\n  nothing: null\nsteps:\n'
+        '  - name: greeting\n    say: "Hello"\n  - repeat: 3\n    as: k\n    steps:\n'
+        '      - name: count\n        say: "{k}"\n  - set: {done: false, items: [true, 1.5]}\n'
+        '  - while: "flag"\n    max_iterations: 2\n    steps: []\n'
+    )
     lines = load_script(f).describe().splitlines()
     assert lines[1:] == [
         "├── variables",

@@ -15,12 +15,15 @@ from tests.support.paths import ACTIVITY_SCRIPTS, BROKEN_SCRIPTS
 DATA = BROKEN_SCRIPTS
 SCRIPTS = ACTIVITY_SCRIPTS
 
-ADAPTIVE = ("nothing, louder, quieter, gesture_normal, gesture_calm, gesture_vivid, faster, slower, "
-            "pitch_higher, pitch_lower, movements_on, movements_off, gaze_on, gaze_off")
+ADAPTIVE = (
+    "nothing, louder, quieter, gesture_normal, gesture_calm, gesture_vivid, faster, slower, "
+    "pitch_higher, pitch_lower, movements_on, movements_off, gaze_on, gaze_off"
+)
 
 EXPECTED: dict[str, list[str]] = {
-    "yaml_syntax.yaml": ["yaml_syntax.yaml:5:11: YAML syntax error: expected <block end>, but found "
-                         "'<scalar>'"],
+    "yaml_syntax.yaml": [
+        "yaml_syntax.yaml:5:11: YAML syntax error: expected <block end>, but found '<scalar>'"
+    ],
     "unknown_action.yaml": [
         "unknown_action.yaml:5:9: unknown action 'wave_hand' (registered: {ACTIONS}; see 'hri actions')",
         f"unknown_action.yaml:8:26: unknown adaptive action 'lauder'; did you mean 'louder'? "
@@ -58,7 +61,8 @@ EXPECTED: dict[str, list[str]] = {
     "duplicate_names.yaml": ["duplicate_names.yaml:15:3: duplicate key 'greet'"],
     "object_tag.yaml": [
         "object_tag.yaml:4:10: YAML tag 'tag:yaml.org,2002:python/object/apply:os.system' is not allowed: "
-        "scripts are data, tags that construct objects are refused"],
+        "scripts are data, tags that construct objects are refused"
+    ],
     "alias_bomb.yaml": [
         "alias_bomb.yaml:4:46: document expands to more than 200000 nodes (alias expansion); refusing to load"
     ],
@@ -68,7 +72,8 @@ EXPECTED: dict[str, list[str]] = {
         "cycle_b.yaml:5:14: include cycle: cycle_a.yaml -> cycle_b.yaml -> cycle_a.yaml",
     ],
     "wrong_version.yaml": [
-        "wrong_version.yaml:1:10: unsupported script format version '2' (this framework reads version 1)"],
+        "wrong_version.yaml:1:10: unsupported script format version '2' (this framework reads version 1)"
+    ],
     "wrong_types.yaml": [
         "wrong_types.yaml:5:14: 'timeout' must be a number of seconds, got string 'ten'",
         "wrong_types.yaml:6:5: unknown key 'timout' in ask step (allowed: name, timeout, on_timeout); "
@@ -129,7 +134,8 @@ def test_corpus_is_covered() -> None:
 
 def test_include_cycle_reported_for_each_root() -> None:
     assert _shown(validate_file(str(DATA / "cycle_a.yaml"))) == [
-        "cycle_b.yaml:5:14: include cycle: cycle_a.yaml -> cycle_b.yaml -> cycle_a.yaml"]
+        "cycle_b.yaml:5:14: include cycle: cycle_a.yaml -> cycle_b.yaml -> cycle_a.yaml"
+    ]
 
 
 def test_shipped_scripts_are_valid() -> None:
@@ -139,12 +145,15 @@ def test_shipped_scripts_are_valid() -> None:
 
 def test_event_field_checked_in_handlers(tmp_path: Path) -> None:
     f = tmp_path / "s.yaml"
-    f.write_text('version: "1"\nname: s\nhandlers:\n  - name: h\n    on: emotion_sample\n'
-                 '    when: "event.emotoin == \'happy\'"\n    steps:\n      - say: "{event.emotion}"\n'
-                 'steps:\n  - wait_for: gaze_sample\n    where: "event.direction == \'down\'"\n')
+    f.write_text(
+        'version: "1"\nname: s\nhandlers:\n  - name: h\n    on: emotion_sample\n'
+        '    when: "event.emotoin == \'happy\'"\n    steps:\n      - say: "{event.emotion}"\n'
+        "steps:\n  - wait_for: gaze_sample\n    where: \"event.direction == 'down'\"\n"
+    )
     assert _shown(validate_file(str(f))) == [
         "s.yaml:6:12: event emotion_sample has no field 'emotoin'; did you mean 'emotion'? "
-        "(fields: confidence, emotion, source, time, topic, type)"]
+        "(fields: confidence, emotion, source, time, topic, type)"
+    ]
 
 
 def test_cli_validate_reports_every_problem_and_exit_code(capsys: pytest.CaptureFixture[str]) -> None:
@@ -174,19 +183,25 @@ def test_cli_validate_missing_file_and_tree(capsys: pytest.CaptureFixture[str], 
 
 def test_reserved_variable_names_and_braced_expressions(tmp_path: Path) -> None:
     f = tmp_path / "s.yaml"
-    f.write_text('version: "1"\nname: s\nvariables:\n  round: 1\n  times: 2\n'
-                 'steps:\n  - repeat: "{tims}"\n    steps: []\n')
+    f.write_text(
+        'version: "1"\nname: s\nvariables:\n  round: 1\n  times: 2\n'
+        'steps:\n  - repeat: "{tims}"\n    steps: []\n'
+    )
     assert _shown(validate_file(str(f))) == [
         "s.yaml:4:3: variable name 'round' is reserved for a built-in",
-        "s.yaml:7:15: undefined variable 'tims'; did you mean 'times'?"]
+        "s.yaml:7:15: undefined variable 'tims'; did you mean 'times'?",
+    ]
 
 
 def test_repeat_with_a_word_expects_a_number(tmp_path: Path) -> None:
     f = tmp_path / "s.yaml"
-    f.write_text('version: "1"\nname: s\nvariables:\n  times: 2\nsteps:\n'
-                 '  - repeat: "three"\n    steps: []\n  - repeat: times\n    steps: []\n'
-                 '  - repeat: tims\n    steps: []\n')
+    f.write_text(
+        'version: "1"\nname: s\nvariables:\n  times: 2\nsteps:\n'
+        '  - repeat: "three"\n    steps: []\n  - repeat: times\n    steps: []\n'
+        "  - repeat: tims\n    steps: []\n"
+    )
     assert _shown(validate_file(str(f))) == [
         "s.yaml:6:13: 'repeat' expects a number (or an expression), got 'three', which names no variable",
         "s.yaml:10:13: 'repeat' expects a number (or an expression), got 'tims', which names no variable; "
-        "did you mean 'times'?"]
+        "did you mean 'times'?",
+    ]

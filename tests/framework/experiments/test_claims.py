@@ -17,8 +17,14 @@ from framework.experiments.claims import FAILS, HOLDS, PARTLY
 def _timing_summary(medians: dict[str, float], **overrides: dict[str, float]) -> dict[str, Any]:
     summary: dict[str, Any] = {}
     for m, med in medians.items():
-        summary[m] = {"median": med, "mean": med, "p99": 2 * med, "std": 0.1 * med,
-                      "outlier_share": 0.02, "size_mb": 1.0}
+        summary[m] = {
+            "median": med,
+            "mean": med,
+            "p99": 2 * med,
+            "std": 0.1 * med,
+            "outlier_share": 0.02,
+            "size_mb": 1.0,
+        }
         summary[m].update(overrides.get(m, {}))
     return summary
 
@@ -71,9 +77,13 @@ def test_lgbm_file_10x_smaller(rf_mb: float, expected: str) -> None:
 def _curve(
     first: float, last: float, low: float, plateau: int | None, last_per_rep: list[float]
 ) -> dict[str, Any]:
-    return {"first": first, "last": last, "plateau": {"talks": plateau},
-            "gain": {"estimate": last - first, "low": low, "high": last - first + 0.1},
-            "last_per_rep": last_per_rep}
+    return {
+        "first": first,
+        "last": last,
+        "plateau": {"talks": plateau},
+        "gain": {"estimate": last - first, "low": low, "high": last - first + 0.1},
+        "last_per_rep": last_per_rep,
+    }
 
 
 @pytest.mark.parametrize(
@@ -109,23 +119,45 @@ def test_ensemble_worse_than_base(ensemble_last: list[float], expected: str) -> 
 # --------------------------------------------------------------------------- horizon and cleaned models
 def _row(objective: str, horizon: int, diff: float, low: float, at_opt: float = 1.0) -> dict[str, Any]:
     cmp = {"mean_diff": diff, "ci": {"low": low, "high": diff + (diff - low)}, "p": 0.01, "p_holm": 0.02}
-    return {"objective": objective, "horizon": horizon, "reward_mean": 1.0 + diff, "at_optimum": at_opt,
-            "moves_away": 0.0, "undo_pairs": 0.0, "vs_paper": cmp, "vs_h1": cmp}
+    return {
+        "objective": objective,
+        "horizon": horizon,
+        "reward_mean": 1.0 + diff,
+        "at_optimum": at_opt,
+        "moves_away": 0.0,
+        "undo_pairs": 0.0,
+        "vs_paper": cmp,
+        "vs_h1": cmp,
+    }
 
 
 def _horizon_personas(shipped_low: float, look_low: float, look_at_opt: float = 1.0) -> dict[str, Any]:
-    ref = {"objective": "labels", "horizon": 1, "reward_mean": 1.0, "at_optimum": 0.9, "moves_away": 0.0,
-           "undo_pairs": 0.0}
+    ref = {
+        "objective": "labels",
+        "horizon": 1,
+        "reward_mean": 1.0,
+        "at_optimum": 0.9,
+        "moves_away": 0.0,
+        "undo_pairs": 0.0,
+    }
+
     def settings(low: float, at_opt: float) -> dict[str, Any]:
-        return {"paper H=1": ref, "levels H=2": _row("levels", 2, low + 0.1, low, at_opt),
-                "levels H=3": _row("levels", 3, low + 0.1, low, at_opt),
-                "labels H=2": _row("labels", 2, -1.0, -2.0, 0.1)}  # the old objective is not judged
-    return {"talkative": {"kind": "greedy-optimal", "settings": settings(shipped_low, 1.0)},
-            "lively": {"kind": "look-ahead", "settings": settings(look_low, look_at_opt)}}
+        return {
+            "paper H=1": ref,
+            "levels H=2": _row("levels", 2, low + 0.1, low, at_opt),
+            "levels H=3": _row("levels", 3, low + 0.1, low, at_opt),
+            "labels H=2": _row("labels", 2, -1.0, -2.0, 0.1),
+        }  # the old objective is not judged
+
+    return {
+        "talkative": {"kind": "greedy-optimal", "settings": settings(shipped_low, 1.0)},
+        "lively": {"kind": "look-ahead", "settings": settings(look_low, look_at_opt)},
+    }
 
 
-@pytest.mark.parametrize(("shipped_low", "expected"), [(-0.01, HOLDS), (-0.049, HOLDS), (-0.1, PARTLY),
-                                                        (-0.3, FAILS)])
+@pytest.mark.parametrize(
+    ("shipped_low", "expected"), [(-0.01, HOLDS), (-0.049, HOLDS), (-0.1, PARTLY), (-0.3, FAILS)]
+)
 def test_horizon_non_inferiority_margin(shipped_low: float, expected: str) -> None:
     from framework.experiments import horizon
 
@@ -133,8 +165,9 @@ def test_horizon_non_inferiority_margin(shipped_low: float, expected: str) -> No
     assert _verdict(claims, "horizon.non_inferior") == expected
 
 
-@pytest.mark.parametrize(("look_low", "at_opt", "expected"), [(0.2, 1.0, HOLDS), (-0.05, 1.0, PARTLY),
-                                                              (-0.3, 0.5, FAILS)])
+@pytest.mark.parametrize(
+    ("look_low", "at_opt", "expected"), [(0.2, 1.0, HOLDS), (-0.05, 1.0, PARTLY), (-0.3, 0.5, FAILS)]
+)
 def test_horizon_superiority_says_why_it_fails(look_low: float, at_opt: float, expected: str) -> None:
     from framework.experiments import horizon
 
@@ -144,21 +177,40 @@ def test_horizon_superiority_says_why_it_fails(look_low: float, at_opt: float, e
         assert "lively levels H=2" in c.reason and "ends at the optimum" in c.reason
 
 
-@pytest.mark.parametrize(("lgbm_if", "p_holm", "expected"), [(0.05, 0.4, HOLDS), (-0.05, 0.4, PARTLY),
-                                                             (0.3, 0.001, PARTLY), (-0.3, 0.001, FAILS)])
+@pytest.mark.parametrize(
+    ("lgbm_if", "p_holm", "expected"),
+    [(0.05, 0.4, HOLDS), (-0.05, 0.4, PARTLY), (0.3, 0.001, PARTLY), (-0.3, 0.001, FAILS)],
+)
 def test_cleaned_models_not_significantly_better(lgbm_if: float, p_holm: float, expected: str) -> None:
     from framework.experiments import evaluate
     from framework.experiments.common import QUICK
     from framework.experiments.stats import KruskalResult
 
     def c(model: str, o: str, diff: float, p: float) -> dict[str, Any]:
-        return {"model": model, "outliers": o, "diff": diff, "ci": {"low": diff - 0.1, "high": diff + 0.1},
-                "p_holm": p}
-    cleaned: Any = {"lgbm-if": c("lgbm", "if", lgbm_if, p_holm), "lgbm-lof": c("lgbm", "lof", lgbm_if, 0.9),
-                    "rf-if": c("rf", "if", 0.0, 0.9)}
-    summary = evaluate.EvaluateSummary(protocol=QUICK, rewards={}, summary={}, ranking=["x"],
-                                       kruskal=KruskalResult(0.0, 1.0, 0, 0), pairs=[], labels={}, actions={},
-                                       cleaned=cleaned)
+        return {
+            "model": model,
+            "outliers": o,
+            "diff": diff,
+            "ci": {"low": diff - 0.1, "high": diff + 0.1},
+            "p_holm": p,
+        }
+
+    cleaned: Any = {
+        "lgbm-if": c("lgbm", "if", lgbm_if, p_holm),
+        "lgbm-lof": c("lgbm", "lof", lgbm_if, 0.9),
+        "rf-if": c("rf", "if", 0.0, 0.9),
+    }
+    summary = evaluate.EvaluateSummary(
+        protocol=QUICK,
+        rewards={},
+        summary={},
+        ranking=["x"],
+        kruskal=KruskalResult(0.0, 1.0, 0, 0),
+        pairs=[],
+        labels={},
+        actions={},
+        cleaned=cleaned,
+    )
     assert _verdict(evaluate.claims(summary), "evaluate.cleaned_not_significant") == expected
 
 

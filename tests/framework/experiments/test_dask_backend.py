@@ -40,9 +40,7 @@ def test_dask_local_cluster_matches_loky(tmp_path: Path) -> None:
     with distributed.LocalCluster(
         n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None
     ) as cluster:
-        with Runner(
-            tmp_path / "dask", backend="dask", scheduler=cluster.scheduler_address, jobs=2
-        ) as runner:
+        with Runner(tmp_path / "dask", backend="dask", scheduler=cluster.scheduler_address, jobs=2) as runner:
             dask = runner.run("rl", params, _units())
             assert runner.stats["rl"].computed == len(_units())
     assert dask == loky
@@ -56,7 +54,5 @@ def test_dask_local_cluster_matches_loky(tmp_path: Path) -> None:
 
 def test_unreachable_scheduler_is_a_config_error(tmp_path: Path) -> None:
     with pytest.raises(ConfigError):
-        with Runner(
-            tmp_path, backend="dask", scheduler="tcp://127.0.0.1:9", connect_timeout=2
-        ):
+        with Runner(tmp_path, backend="dask", scheduler="tcp://127.0.0.1:9", connect_timeout=2):
             pass

@@ -26,8 +26,9 @@ HEAVY = ("sklearn", "lightgbm", "lleaves", "matplotlib", "scipy", "rich")
 def _imported_after(code: str) -> set[str]:
     """The top-level packages imported by running ``code`` in a fresh interpreter."""
     probe = code + "\nimport sys, json\nprint(json.dumps(sorted({m.split('.')[0] for m in sys.modules})))\n"
-    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120,
-                         cwd=REPO_ROOT, check=True)
+    out = subprocess.run(
+        [sys.executable, "-c", probe], capture_output=True, text=True, timeout=120, cwd=REPO_ROOT, check=True
+    )
     return set(json.loads(out.stdout.strip().splitlines()[-1]))
 
 
@@ -38,8 +39,9 @@ def test_experiment_modules_import_nothing_heavy() -> None:
 
 @pytest.mark.parametrize("argv", [("reproduce", "--help"), ("experiment", "evaluate", "--help")])
 def test_experiment_help_imports_nothing_heavy(argv: tuple[str, ...]) -> None:
-    code = ("from framework.cli.main import main\n"
-            f"try:\n    main({list(argv)!r})\nexcept SystemExit:\n    pass\n")
+    code = (
+        f"from framework.cli.main import main\ntry:\n    main({list(argv)!r})\nexcept SystemExit:\n    pass\n"
+    )
     assert _imported_after(code) & set(HEAVY) == set()
 
 
@@ -62,9 +64,11 @@ def test_protocol_survives_its_json_form(protocol: Protocol) -> None:
 def test_saved_raw_results_read_back_equal(tmp_path: Path) -> None:
     from framework.experiments.rl import EXPERIMENT, RLRaw
 
-    raw = RLRaw(protocol=QUICK, learners={"linucb": {"train_returns": [1.5, 2.0], "eval_returns": [0.25],
-                                                     "actions": [0, 3]}},
-                mpc={"random": [1.0, -2.5], "lgbm": [3.0, 0.1]})
+    raw = RLRaw(
+        protocol=QUICK,
+        learners={"linucb": {"train_returns": [1.5, 2.0], "eval_returns": [0.25], "actions": [0, 3]}},
+        mpc={"random": [1.0, -2.5], "lgbm": [3.0, 0.1]},
+    )
     saved = save_raw(tmp_path, "rl", raw)
     assert saved == raw and load_raw(tmp_path, EXPERIMENT) == raw
     assert list(load_raw(tmp_path, EXPERIMENT).mpc) == ["random", "lgbm"]  # the order is kept
@@ -72,9 +76,12 @@ def test_saved_raw_results_read_back_equal(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize(
     ("content", "message"),
-    [(None, "no saved raw results of rl"), ("{not json", "unreadable raw results"),
-     ('{"experiment": "evaluate", "format": 1, "raw": {}}', "not raw results of rl"),
-     ('{"experiment": "rl", "format": 1, "raw": {"protocol": {}}}', "incomplete raw results")],
+    [
+        (None, "no saved raw results of rl"),
+        ("{not json", "unreadable raw results"),
+        ('{"experiment": "evaluate", "format": 1, "raw": {}}', "not raw results of rl"),
+        ('{"experiment": "rl", "format": 1, "raw": {"protocol": {}}}', "incomplete raw results"),
+    ],
 )
 def test_unusable_raw_results_are_one_clear_error(tmp_path: Path, content: str | None, message: str) -> None:
     from framework.experiments.rl import EXPERIMENT

@@ -233,8 +233,9 @@ def test_only_recomputes_one_section_with_the_same_bytes(copied_run: Path) -> No
     for unit in removed:
         unit.unlink()
     before = _snapshot(copied_run)
-    proc, _ = _hri("reproduce", "--quick", "--out", str(copied_run), "--only", "evaluate", "--jobs", "2",
-                   "--no-progress")
+    proc, _ = _hri(
+        "reproduce", "--quick", "--out", str(copied_run), "--only", "evaluate", "--jobs", "2", "--no-progress"
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     after = _snapshot(copied_run)
     for rel, (data, mtime) in before.items():
@@ -281,7 +282,11 @@ print("pure", len(exps))
 
 def test_summarise_is_pure(quick_run: dict[str, Any]) -> None:
     """The same raw results give the same summary, and summarising reads and writes no file."""
-    proc = subprocess.run([sys.executable, "-c", PURITY_CHECK, str(quick_run["out"])], capture_output=True,
-                          text=True, timeout=240)
+    proc = subprocess.run(
+        [sys.executable, "-c", PURITY_CHECK, str(quick_run["out"])],
+        capture_output=True,
+        text=True,
+        timeout=240,
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert proc.stdout.strip() == f"pure {len(NAMES)}"

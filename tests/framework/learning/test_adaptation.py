@@ -72,8 +72,13 @@ def test_adaptation_raises_the_reward_for_individuals(base: Any) -> None:
     model, ds = base
     adapted, fixed = [], []
     for individual in INDIVIDUALS:
-        adapted.append(_run(MPCDecision(model=model, adapt=True, base_dataset=ds,
-                                        adapt_options={"base_samples": 500}), individual, TALKS))
+        adapted.append(
+            _run(
+                MPCDecision(model=model, adapt=True, base_dataset=ds, adapt_options={"base_samples": 500}),
+                individual,
+                TALKS,
+            )
+        )
         fixed.append(_run(MPCDecision(model=model), individual, TALKS))
     a, f = np.array(adapted), np.array(fixed)
     assert a[:, 0] == pytest.approx(f[:, 0])  # identical before the first adaptation
@@ -93,8 +98,12 @@ def test_exploration_tries_what_the_persona_model_advises_against(base: Any) -> 
     assert create_user("talkative", 33).profile.deviations == ("gesture: vivid -> calm",)
 
     def tried(exploration: float) -> set[str]:
-        mpc = MPCDecision(model=model, adapt=True, base_dataset=ds,
-                          adapt_options={"base_samples": 300, "exploration": exploration})
+        mpc = MPCDecision(
+            model=model,
+            adapt=True,
+            base_dataset=ds,
+            adapt_options={"base_samples": 300, "exploration": exploration},
+        )
         user = create_user("talkative", 33, seed=33)
         actions: set[str] = set()
         for t in range(3):
@@ -136,18 +145,25 @@ def test_changes_state_agrees_with_the_robot() -> None:
     from framework.interaction.expressive_state import GESTURE_STYLES, LEVELS
 
     for v, r, p, g, m, z in itertools.product(LEVELS, LEVELS, LEVELS, GESTURE_STYLES, (0, 1), (0, 1)):
-        robot = ExpressiveState(volume=v, speech_rate=r, pitch=p, gesture_style=g, movements=bool(m),
-                                gaze=bool(z))
-        _, changes = changes_state(candidate_matrix(state_vector(RoundObservation(), robot),
-                                                    ADAPTIVE_ACTIONS))
+        robot = ExpressiveState(
+            volume=v, speech_rate=r, pitch=p, gesture_style=g, movements=bool(m), gaze=bool(z)
+        )
+        _, changes = changes_state(
+            candidate_matrix(state_vector(RoundObservation(), robot), ADAPTIVE_ACTIONS)
+        )
         assert changes.tolist() == [robot.apply(a) != robot for a in ADAPTIVE_ACTIONS]
 
 
 @pytest.mark.parametrize("strategy", ["retrain", "ensemble", "continue", "refit"])
 def test_strategies_build_a_working_model(strategy: str, base: Any) -> None:
     model, ds = base
-    mpc = MPCDecision(model=model, adapt=True, base_dataset=ds, adapt_strategy=strategy,
-                      adapt_options={"base_samples": 300, "continue_rounds": 5})
+    mpc = MPCDecision(
+        model=model,
+        adapt=True,
+        base_dataset=ds,
+        adapt_strategy=strategy,
+        adapt_options={"base_samples": 300, "continue_rounds": 5},
+    )
     _run(mpc, 3, 2)
     optimistic = mpc.user_model
     assert isinstance(optimistic, OptimisticModel)  # exploring by default; the learned model inside
@@ -179,8 +195,13 @@ def test_adaptation_is_deterministic_in_virtual_time(base: Any) -> None:
     model, ds = base
 
     def once() -> np.ndarray:
-        mpc = MPCDecision(model=model, adapt=True, base_dataset=ds, adapt_options={"base_samples": 300},
-                          clock=VirtualClock())
+        mpc = MPCDecision(
+            model=model,
+            adapt=True,
+            base_dataset=ds,
+            adapt_options={"base_samples": 300},
+            clock=VirtualClock(),
+        )
         user = create_user("talkative", 2, seed=2)
 
         async def main() -> None:
@@ -199,8 +220,9 @@ def test_adaptation_is_deterministic_in_virtual_time(base: Any) -> None:
 def test_retraining_does_not_freeze_the_event_loop(base: Any) -> None:
     _, ds = base
     big = train_model(ds, "lgbm", {"n_estimators": 150}, test_size=None).model
-    mpc = MPCDecision(model=big, adapt=True, base_dataset=ds, adapt_options={"base_samples": 1500},
-                      clock=WallClock())
+    mpc = MPCDecision(
+        model=big, adapt=True, base_dataset=ds, adapt_options={"base_samples": 1500}, clock=WallClock()
+    )
     user = create_user("talkative", 5, seed=5)
     ticks = 0
 

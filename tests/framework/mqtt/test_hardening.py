@@ -463,8 +463,7 @@ def test_a_broker_acl_denying_the_reply_topic_is_reported(
         with caplog.at_level(logging.WARNING, logger="adaptive_hri.decision_service"):
             wall(main())
         assert any(
-            "replies on decision/reply/" in r.getMessage() and "ACL" in r.getMessage()
-            for r in caplog.records
+            "replies on decision/reply/" in r.getMessage() and "ACL" in r.getMessage() for r in caplog.records
         )
     finally:
         b.stop()

@@ -389,8 +389,9 @@ def _decisions(log: Path) -> list[dict[str, Any]]:
     return [e["data"] for e in events if e["type"] == "DecisionMade"]
 
 
-def wait_for_decisions(log: Path, n: int, *, run: subprocess.Popen[str] | None = None,
-                       timeout: float = 240.0) -> None:
+def wait_for_decisions(
+    log: Path, n: int, *, run: subprocess.Popen[str] | None = None, timeout: float = 240.0
+) -> None:
     """Wait until the run's event log (flushed at every round boundary) holds ``n`` decisions.
 
     Progress, not the clock, is what is waited for: the deadline is only a last resort on a

@@ -282,7 +282,10 @@ def test_hri_perceive_command(videos: dict[str, Path]) -> None:
     assert types[0] == "FaceFound" and types[-1] == "FaceLost" and "GazeSample" in types
     assert "45 frames" in r.stderr and "1 faces found" in r.stderr
     r = subprocess.run(
-        [*HRI, "perceive", "--video", "missing.avi"], capture_output=True, text=True, timeout=60,
+        [*HRI, "perceive", "--video", "missing.avi"],
+        capture_output=True,
+        text=True,
+        timeout=60,
         cwd=REPO_ROOT,
     )
     assert r.returncode == 2 and r.stderr.strip() == "error: video file missing.avi does not exist"

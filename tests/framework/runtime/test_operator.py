@@ -26,8 +26,14 @@ class Wizard:
     boundary (counted from 1) for ``pause_s`` seconds of clock time; ``interventions`` are
     handed to the planner one after the other."""
 
-    def __init__(self, choose: Callable[[Proposal], str] | None = None, *, pause_at: int = 0,
-                 pause_s: float = 0.0, interventions: tuple[Intervention, ...] = ()) -> None:
+    def __init__(
+        self,
+        choose: Callable[[Proposal], str] | None = None,
+        *,
+        pause_at: int = 0,
+        pause_s: float = 0.0,
+        interventions: tuple[Intervention, ...] = (),
+    ) -> None:
         self.choose = choose
         self.pause_at, self.pause_s = pause_at, pause_s
         self.pending = list(interventions)
@@ -47,8 +53,16 @@ class Wizard:
             return OperatorVerdict.auto(proposal)
         action = self.choose(proposal)
         verdict: Verdict = "approved" if action == proposal.chosen else "replaced"
-        return OperatorVerdict(action=action, proposed=proposal.chosen, verdict=verdict, autonomy="confirm",
-                               talk=proposal.talk, round=proposal.round, operator="alice#1", waited_s=1.5)
+        return OperatorVerdict(
+            action=action,
+            proposed=proposal.chosen,
+            verdict=verdict,
+            autonomy="confirm",
+            talk=proposal.talk,
+            round=proposal.round,
+            operator="alice#1",
+            waited_s=1.5,
+        )
 
     async def intervention(self) -> Intervention:
         if not self.pending:
@@ -71,16 +85,28 @@ def test_the_operator_replaces_a_proposal_and_the_replacement_is_executed_and_sc
     result, robot, msgs = run(write(tmp_path, DECIDE), robot, decision=module, operator=wizard)
     [proposal] = wizard.proposals
     assert (proposal.chosen, proposal.candidates, proposal.round, proposal.module) == (
-        "louder", ("louder", "slower"), 1, "recording")
+        "louder",
+        ("louder", "slower"),
+        1,
+        "recording",
+    )
     assert robot.adaptive == ["slower"]
     assert kinds(msgs, DecisionMade, OperatorDecision, FeedbackScored) == [
-        "DecisionMade", "OperatorDecision", "FeedbackScored"]
+        "DecisionMade",
+        "OperatorDecision",
+        "FeedbackScored",
+    ]
     made = next(m.event for m in msgs if isinstance(m.event, DecisionMade))
     verdict = next(m.event for m in msgs if isinstance(m.event, OperatorDecision))
     fed = next(m.event for m in msgs if isinstance(m.event, FeedbackScored))
     assert made.action == "louder"  # the module's proposal, as it made it
     assert (verdict.proposed, verdict.action, verdict.verdict, verdict.operator, verdict.waited_s) == (
-        "louder", "slower", "replaced", "alice#1", 1.5)
+        "louder",
+        "slower",
+        "replaced",
+        "alice#1",
+        1.5,
+    )
     assert fed.action == "slower" and module.feedbacks[0].action == "slower"
     assert result.decisions[0].decision.reason == "replaced by alice#1 (module: louder)"
 
@@ -104,16 +130,21 @@ def test_pause_holds_the_next_step_boundary(tmp_path: Path) -> None:
 
 def test_interventions_say_act_are_checked_like_script_input_and_stop(tmp_path: Path) -> None:
     f = write(tmp_path, 'steps:\n  - say: "hello"\n  - wait: 60\n  - say: "never said"\n')
-    wizard = Wizard(interventions=(
-        Intervention("say", "alice#1", text="Let us take a break."),
-        Intervention("action", "alice#1", action="gesture", params={"name": 5}),
-        Intervention("action", "alice#1", action="gesture", params={"name": "wave"}),
-        Intervention("action", "alice#1", action="no_such_action"),
-        Intervention("stop", "alice#1")))
+    wizard = Wizard(
+        interventions=(
+            Intervention("say", "alice#1", text="Let us take a break."),
+            Intervention("action", "alice#1", action="gesture", params={"name": 5}),
+            Intervention("action", "alice#1", action="gesture", params={"name": "wave"}),
+            Intervention("action", "alice#1", action="no_such_action"),
+            Intervention("stop", "alice#1"),
+        )
+    )
     result, robot, msgs = run(f, operator=wizard)
     assert result.status == "cancelled"
     assert said(robot) == ["hello", "Let us take a break."] and robot.gestures == ["wave"]
     errors = [m.event.message for m in msgs if isinstance(m.event, LogMessage) and m.event.level == "error"]
-    assert ("operator action 'gesture' (alice#1) failed: action 'gesture': parameter 'name': 5 is not of "
-            "type 'string'") in errors
+    assert (
+        "operator action 'gesture' (alice#1) failed: action 'gesture': parameter 'name': 5 is not of "
+        "type 'string'"
+    ) in errors
     assert any("operator action 'no_such_action' (alice#1) failed: unknown action" in e for e in errors)

@@ -58,8 +58,11 @@ def test_ask_records_a_round_from_question_end_to_silence(tmp_path: Path) -> Non
 
 
 def test_ask_timeout_records_what_was_observed(tmp_path: Path) -> None:
-    f = write(tmp_path, 'steps:\n  - ask: "Hello?"\n    timeout: 10\n    on_timeout:\n'
-                        '      - say: "Let us move on."\n  - say: "{last_round.timed_out}"\n')
+    f = write(
+        tmp_path,
+        'steps:\n  - ask: "Hello?"\n    timeout: 10\n    on_timeout:\n'
+        '      - say: "Let us move on."\n  - say: "{last_round.timed_out}"\n',
+    )
     never_silent = answer(30.0, silence=False, emotion="sad")
     result, robot, _ = run(f, ScriptedRobot([never_silent]))
     [r] = result.rounds
@@ -70,13 +73,16 @@ def test_ask_timeout_records_what_was_observed(tmp_path: Path) -> None:
 
 
 def test_wait_for_with_where_store_and_timeout(tmp_path: Path) -> None:
-    f = write(tmp_path, 'steps:\n'
-                        '  - wait_for: emotion_sample\n    where: "event.emotion == \'happy\'"\n'
-                        '    timeout: 20\n    store: seen\n'
-                        '  - say: "saw {seen.emotion} at {seen.time}"\n'
-                        '  - wait_for: [face_lost, question_detected]\n    timeout: 5\n    store: '
-                        'nothing_seen\n'
-                        '    on_timeout:\n      - say: "timeout at {nothing_seen}"\n')
+    f = write(
+        tmp_path,
+        "steps:\n"
+        "  - wait_for: emotion_sample\n    where: \"event.emotion == 'happy'\"\n"
+        "    timeout: 20\n    store: seen\n"
+        '  - say: "saw {seen.emotion} at {seen.time}"\n'
+        "  - wait_for: [face_lost, question_detected]\n    timeout: 5\n    store: "
+        "nothing_seen\n"
+        '    on_timeout:\n      - say: "timeout at {nothing_seen}"\n',
+    )
     events = [(1.0, EmotionSample(emotion="sad")), (3.0, EmotionSample(emotion="happy"))]
     result, robot, _ = run(f, events=events)
     assert said(robot) == ["saw happy at 3", "timeout at "]
@@ -85,9 +91,12 @@ def test_wait_for_with_where_store_and_timeout(tmp_path: Path) -> None:
 
 
 def test_interrupt_handler_answers_question_then_flow_resumes(tmp_path: Path) -> None:
-    f = write(tmp_path, 'handlers:\n  - name: answer_question\n    on: question_detected\n    steps:\n'
-                        '      - say: "You asked {event.text}"\n      - say: "Back to the interview."\n'
-                        'steps:\n  - ask: "Q1"\n  - ask: "Q2"\n  - say: "done"\n')
+    f = write(
+        tmp_path,
+        "handlers:\n  - name: answer_question\n    on: question_detected\n    steps:\n"
+        '      - say: "You asked {event.text}"\n      - say: "Back to the interview."\n'
+        'steps:\n  - ask: "Q1"\n  - ask: "Q2"\n  - say: "done"\n',
+    )
     answers = [answer(6.0, question="what salary?"), answer(3.0)]
     result, robot, _ = run(f, ScriptedRobot(answers))
     assert said(robot) == ["Q1", "You asked what salary?", "Back to the interview.", "Q2", "done"]
@@ -99,12 +108,15 @@ def test_interrupt_handler_answers_question_then_flow_resumes(tmp_path: Path) ->
 
 
 def test_handler_is_not_retriggered_by_its_own_events_and_once(tmp_path: Path) -> None:
-    f = write(tmp_path, 'handlers:\n'
-                        '  - name: echo\n    on: robot_speech_started\n    when: "event.text != \'echo\'"\n'
-                        '    steps:\n      - say: "echo"\n'
-                        '  - name: greet_face\n    on: face_found\n    once: true\n    steps:\n      - '
-                        'say: "hi face"\n'
-                        'steps:\n  - wait: 10\n  - say: "main"\n')
+    f = write(
+        tmp_path,
+        "handlers:\n"
+        "  - name: echo\n    on: robot_speech_started\n    when: \"event.text != 'echo'\"\n"
+        '    steps:\n      - say: "echo"\n'
+        "  - name: greet_face\n    on: face_found\n    once: true\n    steps:\n      - "
+        'say: "hi face"\n'
+        'steps:\n  - wait: 10\n  - say: "main"\n',
+    )
     events = [(1.0, FaceFound()), (2.0, FaceFound())]
     _, robot, _ = run(f, events=events)
     # 'echo' reacts to the main flow's speech only, not to its own; greet_face fires once
@@ -112,43 +124,63 @@ def test_handler_is_not_retriggered_by_its_own_events_and_once(tmp_path: Path) -
 
 
 def test_parallel_handler_runs_alongside_the_main_flow(tmp_path: Path) -> None:
-    f = write(tmp_path, 'handlers:\n  - name: look\n    on: gaze_sample\n    mode: parallel\n'
-                        '    when: "event.direction == \'down\'"\n    steps:\n      - do: gesture\n'
-                        '        params: {name: "nod_{event.direction}"}\n      - wait: 1\n'
-                        '      - set: {looked_at: "{event.time}"}\n'
-                        'steps:\n  - wait: 10\n  - say: "after {looked_at}"\n'
-                        'variables:\n  looked_at: -1\n')
-    events = [(2.0, GazeSample(direction="down")), (2.5, GazeSample(direction="down")),
-              (5.0, GazeSample(direction="down")), (6.0, GazeSample(direction="contact"))]
+    f = write(
+        tmp_path,
+        "handlers:\n  - name: look\n    on: gaze_sample\n    mode: parallel\n"
+        "    when: \"event.direction == 'down'\"\n    steps:\n      - do: gesture\n"
+        '        params: {name: "nod_{event.direction}"}\n      - wait: 1\n'
+        '      - set: {looked_at: "{event.time}"}\n'
+        'steps:\n  - wait: 10\n  - say: "after {looked_at}"\n'
+        "variables:\n  looked_at: -1\n",
+    )
+    events = [
+        (2.0, GazeSample(direction="down")),
+        (2.5, GazeSample(direction="down")),
+        (5.0, GazeSample(direction="down")),
+        (6.0, GazeSample(direction="contact")),
+    ]
     result, robot, _ = run(f, events=events)
     assert robot.gestures == ["nod_down", "nod_down"]  # 2.5 arrives while the handler still runs
     assert said(robot) == ["after 5"] and result.duration == pytest.approx(10.25 + 0.25)
 
 
 def test_loops_repeat_while_and_loop_metadata(tmp_path: Path) -> None:
-    f = write(tmp_path, 'variables:\n  items: [a, b, c]\n  n: 0\n'
-                        'steps:\n'
-                        '  - loop: items\n    as: x\n    steps:\n'
-                        '      - say: "{loop.index}/{loop.length} {x} first={loop.first} last={loop.last}"\n'
-                        '  - repeat: 2\n    as: k\n    steps:\n      - say: "r{k}"\n'
-                        '  - while: "n < 100"\n    max_iterations: 3\n    steps:\n'
-                        '      - set: {n: {expr: "n + 1"}}\n'
-                        '  - loop: [{a: 1}, {a: 2}]\n    steps:\n      - say: "{item.a * 10}"\n')
+    f = write(
+        tmp_path,
+        "variables:\n  items: [a, b, c]\n  n: 0\n"
+        "steps:\n"
+        "  - loop: items\n    as: x\n    steps:\n"
+        '      - say: "{loop.index}/{loop.length} {x} first={loop.first} last={loop.last}"\n'
+        '  - repeat: 2\n    as: k\n    steps:\n      - say: "r{k}"\n'
+        '  - while: "n < 100"\n    max_iterations: 3\n    steps:\n'
+        '      - set: {n: {expr: "n + 1"}}\n'
+        '  - loop: [{a: 1}, {a: 2}]\n    steps:\n      - say: "{item.a * 10}"\n',
+    )
     result, robot, msgs = run(f)
-    assert said(robot) == ["1/3 a first=true last=false", "2/3 b first=false last=false",
-                           "3/3 c first=false last=true", "r1", "r2", "10", "20"]
+    assert said(robot) == [
+        "1/3 a first=true last=false",
+        "2/3 b first=false last=false",
+        "3/3 c first=false last=true",
+        "r1",
+        "r2",
+        "10",
+        "20",
+    ]
     assert result.variables["n"] == 3
     assert any("max_iterations=3" in getattr(m.event, "message", "") for m in msgs)
 
 
 def test_conditions_on_variables_and_perception(tmp_path: Path) -> None:
-    f = write(tmp_path, 'variables:\n  mood: 0\n'
-                        'steps:\n  - ask: "Q"\n'
-                        '  - if: "perception.emotion.happy > 0.5 and round == 1"\n    then:\n'
-                        '      - set: {mood: 1}\n    else:\n      - set: {mood: -1}\n'
-                        '  - if: "perception.gaze.down >= 0.5 or mood < 0"\n    then:\n      - say: '
-                        '"look up"\n'
-                        '    else:\n      - say: "{robot.volume} {perception.last_emotion}"\n')
+    f = write(
+        tmp_path,
+        "variables:\n  mood: 0\n"
+        'steps:\n  - ask: "Q"\n'
+        '  - if: "perception.emotion.happy > 0.5 and round == 1"\n    then:\n'
+        "      - set: {mood: 1}\n    else:\n      - set: {mood: -1}\n"
+        '  - if: "perception.gaze.down >= 0.5 or mood < 0"\n    then:\n      - say: '
+        '"look up"\n'
+        '    else:\n      - say: "{robot.volume} {perception.last_emotion}"\n',
+    )
     happy = answer(4.0, emotion="happy", gaze="contact")
     result, robot, _ = run(f, ScriptedRobot([happy]))
     assert result.variables["mood"] == 1 and said(robot)[-1] == "normal happy"
@@ -158,9 +190,12 @@ def test_conditions_on_variables_and_perception(tmp_path: Path) -> None:
 
 
 def test_decide_context_action_and_feedback(tmp_path: Path) -> None:
-    f = write(tmp_path, 'steps:\n  - ask: "Q0"\n  - decide:\n    candidates: [louder, slower]\n    '
-                        'store: choice\n'
-                        '  - ask: "Q1"\n  - say: "{choice} {decision} {robot.volume}"\n')
+    f = write(
+        tmp_path,
+        'steps:\n  - ask: "Q0"\n  - decide:\n    candidates: [louder, slower]\n    '
+        "store: choice\n"
+        '  - ask: "Q1"\n  - say: "{choice} {decision} {robot.volume}"\n',
+    )
     before, after = answer(4.0, emotion="neutral"), answer(4.0, emotion="happy", gaze="down")
     dec = RecordingDecision(["louder"])
     result, robot, msgs = run(f, ScriptedRobot([before, after]), decision=dec)
@@ -174,8 +209,11 @@ def test_decide_context_action_and_feedback(tmp_path: Path) -> None:
     expected = PAPER_REWARD(result.rounds[0].observation, result.rounds[1].observation)
     assert d.feedback.reward == pytest.approx(expected) and expected != 0
     assert d.feedback.label == "good" and d.feedback.after == result.rounds[1].observation
-    kinds = [type(m.event).__name__ for m in msgs
-             if isinstance(m.event, DecisionMade | FeedbackScored | RoundEnded)]
+    kinds = [
+        type(m.event).__name__
+        for m in msgs
+        if isinstance(m.event, DecisionMade | FeedbackScored | RoundEnded)
+    ]
     assert kinds == ["RoundEnded", "DecisionMade", "RoundEnded", "FeedbackScored"]
     fb = next(m.event for m in msgs if isinstance(m.event, FeedbackScored))
     assert (fb.round, fb.action, fb.label) == (1, "louder", "good")
@@ -191,12 +229,19 @@ def test_failing_decision_module_falls_back_to_nothing(tmp_path: Path) -> None:
 
 def test_sub_activities_and_includes(tmp_path: Path) -> None:
     (tmp_path / "lib").mkdir()
-    write(tmp_path, 'variables:\n  greeting: "Hi"\n  visitor: "lib default"\n'
-                    'activities:\n  greet:\n    params: {who: "nobody", times: 1}\n    steps:\n'
-                    '      - repeat: "{times}"\n        steps:\n          - say: "{greeting} {who}"\n'
-                    'steps:\n  - say: "lib runs for {visitor}"\n', name="lib/common.yaml")
-    f = write(tmp_path, 'variables:\n  visitor: "Ann"\nsteps:\n  - include: lib/common.yaml\n'
-                        '  - run: greet\n  - run: greet\n    with: {who: "{visitor}", times: 2}\n')
+    write(
+        tmp_path,
+        'variables:\n  greeting: "Hi"\n  visitor: "lib default"\n'
+        'activities:\n  greet:\n    params: {who: "nobody", times: 1}\n    steps:\n'
+        '      - repeat: "{times}"\n        steps:\n          - say: "{greeting} {who}"\n'
+        'steps:\n  - say: "lib runs for {visitor}"\n',
+        name="lib/common.yaml",
+    )
+    f = write(
+        tmp_path,
+        'variables:\n  visitor: "Ann"\nsteps:\n  - include: lib/common.yaml\n'
+        '  - run: greet\n  - run: greet\n    with: {who: "{visitor}", times: 2}\n',
+    )
     result, robot, _ = run(f)
     assert result.status == "completed"
     assert said(robot) == ["lib runs for Ann", "Hi nobody", "Hi Ann", "Hi Ann"]
@@ -214,8 +259,9 @@ def test_runtime_param_check_for_templated_params(tmp_path: Path) -> None:
     f = write(tmp_path, 'variables:\n  pause: "long"\nsteps:\n  - wait: "{pause}"\n')
     result, _, _ = run(f)
     assert result.status == "failed"
-    assert result.error == (f"{f}:6:5: wait step: action 'wait': parameter 'seconds': 'long' is not of "
-                            "type 'number'")
+    assert result.error == (
+        f"{f}:6:5: wait step: action 'wait': parameter 'seconds': 'long' is not of type 'number'"
+    )
 
 
 def test_stop_cancels_cleanly(tmp_path: Path) -> None:
@@ -233,13 +279,17 @@ def test_variables_passed_to_planner_override_defaults(tmp_path: Path) -> None:
 
 def test_job_interview_end_to_end_is_deterministic() -> None:
     def answers(i: int, text: str) -> list[tuple[float, Event]]:
-        ev = answer(3.0 + i % 4, emotion=("happy", "neutral", "sad")[i % 3],
-                    question="why?" if i == 5 else None)
+        ev = answer(
+            3.0 + i % 4, emotion=("happy", "neutral", "sad")[i % 3], question="why?" if i == 5 else None
+        )
         return ev + [(1.0, SpeechEnded(duration=0.5, text=f"answer {i}"))]
 
     def once() -> tuple[TalkResult, ScriptedRobot, list[Message]]:
-        return run(SCRIPTS / "job_interview.yaml", ScriptedRobot(answers),
-                   decision=RecordingDecision(["louder", "slower", "gesture_vivid", "nothing"]))
+        return run(
+            SCRIPTS / "job_interview.yaml",
+            ScriptedRobot(answers),
+            decision=RecordingDecision(["louder", "slower", "gesture_vivid", "nothing"]),
+        )
 
     result, robot, msgs = once()
     assert result.status == "completed"
@@ -256,8 +306,11 @@ def test_job_interview_end_to_end_is_deterministic() -> None:
 
 
 def test_question_event_outside_rounds_still_triggers_handler(tmp_path: Path) -> None:
-    f = write(tmp_path, 'handlers:\n  - name: q\n    on: question_detected\n    steps:\n      - say: '
-                        '"answer"\n'
-                        'steps:\n  - wait: 5\n  - say: "next"\n')
+    f = write(
+        tmp_path,
+        "handlers:\n  - name: q\n    on: question_detected\n    steps:\n      - say: "
+        '"answer"\n'
+        'steps:\n  - wait: 5\n  - say: "next"\n',
+    )
     _, robot, _ = run(f, events=[(1.0, QuestionDetected(text="?"))])
     assert said(robot) == ["answer", "next"]

@@ -20,10 +20,12 @@ def _render(*events: object) -> str:
 
 
 def test_no_negative_zero_anywhere() -> None:
-    text = _render(ActivityStarted(name="a"),
-                   HeadMoved(yaw=-0.001, pitch=-0.004),
-                   DecisionMade(module="m", action="louder", scores={"louder": -0.001, "nothing": -0.0001}),
-                   FeedbackScored(action="louder", reward=-0.0001, label="neutral"))
+    text = _render(
+        ActivityStarted(name="a"),
+        HeadMoved(yaw=-0.001, pitch=-0.004),
+        DecisionMade(module="m", action="louder", scores={"louder": -0.001, "nothing": -0.0001}),
+        FeedbackScored(action="louder", reward=-0.0001, label="neutral"),
+    )
     assert "-0.0" not in text and "-0%" not in text, text
     assert "looks at yaw +0.00, pitch +0.00" in text
     assert "reward +0.000" in text and "louder +0.00" in text

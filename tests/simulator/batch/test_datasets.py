@@ -65,7 +65,7 @@ def test_labels_depend_on_state_and_action(base_dataset: Dataset) -> None:
 
     n = len(FEATURE_NAMES)
     before = ds.X[:, 5:18]
-    after = ds.X[:, n - 13:]
+    after = ds.X[:, n - 13 :]
     r = PAPER_REWARD.from_vectors(before, after)
     assert r[ds.y == "good"].mean() > 0.5 > -0.5 > r[ds.y == "bad"].mean()
 
@@ -126,18 +126,18 @@ def test_dataset_file_round_trip_and_errors(tmp_path: Path) -> None:
     cells = lines[3].split(",")
     cells[FEATURE_NAMES.index("emotion_happy")] = "lots"
     bad.write_text("\n".join(lines[:3] + [",".join(cells)] + lines[4:]) + "\n")
-    col = len(",".join(cells[:FEATURE_NAMES.index("emotion_happy")])) + 2
+    col = len(",".join(cells[: FEATURE_NAMES.index("emotion_happy")])) + 2
     with pytest.raises(DatasetError, match=rf"bad.csv:4:{col}: emotion_happy = 'lots' \(expected a number"):
         read_dataset(bad)
     cells = lines[2].split(",")
     cells[len(FEATURE_NAMES)] = "great"
     bad.write_text("\n".join(lines[:2] + [",".join(cells)] + lines[3:]) + "\n")
-    with pytest.raises(DatasetError,
-                       match=r"bad.csv:3:\d+: label = 'great' \(expected one of bad, neutral, good"):
+    with pytest.raises(
+        DatasetError, match=r"bad.csv:3:\d+: label = 'great' \(expected one of bad, neutral, good"
+    ):
         read_dataset(bad)
     bad.write_text(lines[0].replace("emotion_happy", "emotion_joy") + "\n")
-    with pytest.raises(DatasetError,
-                       match=r"bad.csv:1:\d+: column 9 is not 'emotion_happy'"):
+    with pytest.raises(DatasetError, match=r"bad.csv:1:\d+: column 9 is not 'emotion_happy'"):
         read_dataset(bad)
     bad.write_text("\n".join([lines[0], lines[1] + ",1"]) + "\n")
     with pytest.raises(DatasetError, match=r"bad.csv:2:1: row has 58 cells, expected 57"):
@@ -146,8 +146,25 @@ def test_dataset_file_round_trip_and_errors(tmp_path: Path) -> None:
 
 def test_cli_generate_rules_explain(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "g.csv"
-    assert main(["generate", "--sims", "4", "--persona", "talkative", "--out", str(out), "--seed", "2",
-                 "--workers", "1", "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "generate",
+                "--sims",
+                "4",
+                "--persona",
+                "talkative",
+                "--out",
+                str(out),
+                "--seed",
+                "2",
+                "--workers",
+                "1",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     assert "wrote 48 samples" in capsys.readouterr().err
     assert main(["rules", "talkative", "--plain"]) == 0
     listing = capsys.readouterr().out
@@ -166,8 +183,25 @@ def test_cli_generate_rules_explain(tmp_path: Path, capsys: pytest.CaptureFixtur
 
 def test_cli_generate_with_a_decision_module_policy(tmp_path: Path) -> None:
     out = tmp_path / "fixed.csv"
-    assert main(["generate", "--sims", "2", "--out", str(out), "--workers", "1", "--no-progress",
-                 "--policy", "fixed", "--policy-option", 'actions=["louder"]']) == 0
+    assert (
+        main(
+            [
+                "generate",
+                "--sims",
+                "2",
+                "--out",
+                str(out),
+                "--workers",
+                "1",
+                "--no-progress",
+                "--policy",
+                "fixed",
+                "--policy-option",
+                'actions=["louder"]',
+            ]
+        )
+        == 0
+    )
     ds = read_dataset(out)
     assert set(ds.X[:, FEATURE_NAMES.index("action")]) == {float(ADAPTIVE_ACTIONS.index("louder"))}
 

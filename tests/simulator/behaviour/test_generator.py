@@ -55,8 +55,9 @@ def test_mood_shifts_emotions() -> None:
     assert happy[hi] > sad[hi] and happy[ang] < sad[ang]
 
 
-def _rounds(persona: str, robot: ExpressiveState, n: int = 40,
-            strategy: str = "human") -> tuple[float, float]:
+def _rounds(
+    persona: str, robot: ExpressiveState, n: int = 40, strategy: str = "human"
+) -> tuple[float, float]:
     """Mean positive-emotion share and contact share over n answers in a fixed robot state."""
     pos, contact = [], []
     for seed in range(n):
@@ -72,8 +73,9 @@ def _rounds(persona: str, robot: ExpressiveState, n: int = 40,
 def test_preferred_state_raises_positive_emotion_and_contact() -> None:
     p = load_persona("talkative")
     liked = p.preferred_state()
-    disliked = ExpressiveState(volume="low", speech_rate="low", pitch="high", gesture_style="calm",
-                               movements=False, gaze=False)
+    disliked = ExpressiveState(
+        volume="low", speech_rate="low", pitch="high", gesture_style="calm", movements=False, gaze=False
+    )
     assert p.comfort(liked) == 1.0 and p.comfort(disliked) < 0
     pos_l, con_l = _rounds("talkative", liked)
     pos_d, con_d = _rounds("talkative", disliked)
@@ -169,8 +171,21 @@ def test_an_individual_who_dislikes_vivid_gestures_is_judged_by_their_reactions(
 
 # --------------------------------------------------------------------------- look-ahead personas
 LOOK_AHEAD = ("lively", "steady", "contrast")
-SINGLE_STEPS = ("louder", "quieter", "gesture_normal", "gesture_calm", "gesture_vivid", "faster", "slower",
-                "pitch_higher", "pitch_lower", "movements_on", "movements_off", "gaze_on", "gaze_off")
+SINGLE_STEPS = (
+    "louder",
+    "quieter",
+    "gesture_normal",
+    "gesture_calm",
+    "gesture_vivid",
+    "faster",
+    "slower",
+    "pitch_higher",
+    "pitch_lower",
+    "movements_on",
+    "movements_off",
+    "gaze_on",
+    "gaze_off",
+)
 
 
 def test_look_ahead_personas_are_traps_for_a_greedy_step() -> None:
@@ -195,8 +210,10 @@ def test_look_ahead_personas_are_traps_for_a_greedy_step() -> None:
     assert contrast.comfort(start.apply("louder").apply("gesture_vivid")) > contrast.comfort(low) + 0.3
     steady = load_persona("steady")
     gain = steady.reaction["comfort_gain"]
-    assert all(gain * (steady.comfort(start.apply(a)) - steady.comfort(start))
-               < steady.reaction["change_penalty"] for a in SINGLE_STEPS)
+    assert all(
+        gain * (steady.comfort(start.apply(a)) - steady.comfort(start)) < steady.reaction["change_penalty"]
+        for a in SINGLE_STEPS
+    )
     from simulator.behaviour.generator import Generator
 
     g = Generator(steady)

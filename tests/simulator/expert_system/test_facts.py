@@ -19,14 +19,20 @@ BASE_EMO = {"neutral": 0.5, "happy": 0.35, "sad": 0.15}
 BASE_GAZE = {"contact": 0.45, "left": 0.3, "down": 0.25}
 
 
-def obs(emotions: dict[str, float] | None = None, gaze: dict[str, float] | None = None,
-        **kw: Any) -> RoundObservation:
+def obs(
+    emotions: dict[str, float] | None = None, gaze: dict[str, float] | None = None, **kw: Any
+) -> RoundObservation:
     kw.setdefault("user_speech_time", 0.4)
     return RoundObservation(emotions=emotions or dict(BASE_EMO), gaze=gaze or dict(BASE_GAZE), **kw)
 
 
-def derived(engine: RuleEngine, before: RoundObservation, after: RoundObservation,
-            robot: ExpressiveState | None = None, action: str = "nothing") -> set[str]:
+def derived(
+    engine: RuleEngine,
+    before: RoundObservation,
+    after: RoundObservation,
+    robot: ExpressiveState | None = None,
+    action: str = "nothing",
+) -> set[str]:
     j = engine.judge(before, robot or ExpressiveState(), action, after)
     return set(j.derived())
 
@@ -37,59 +43,120 @@ def talkative() -> RuleEngine:
 
 
 Pair = Callable[[], tuple[RoundObservation, RoundObservation]]
-Case = tuple[str, Callable[[], tuple[RoundObservation, RoundObservation]],
-             Callable[[], tuple[RoundObservation, RoundObservation]]]
+Case = tuple[
+    str,
+    Callable[[], tuple[RoundObservation, RoundObservation]],
+    Callable[[], tuple[RoundObservation, RoundObservation]],
+]
 
 CASES: list[Case] = [
-    ("positive_emotion", lambda: (obs(), obs({"happy": 0.5, "neutral": 0.5})),
-     lambda: (obs(), obs({"happy": 0.45, "neutral": 0.55}))),
-    ("negative_emotion", lambda: (obs(), obs({"sad": 0.42, "neutral": 0.58})),
-     lambda: (obs(), obs({"sad": 0.36, "neutral": 0.58, "happy": 0.06}))),
-    ("neutral_emotion", lambda: (obs(), obs({"neutral": 0.62, "happy": 0.38})),
-     lambda: (obs(), obs({"neutral": 0.56, "happy": 0.44}))),
-    ("mixed_emotion", lambda: (obs(), obs({"happy": 0.4, "sad": 0.3, "neutral": 0.3})),
-     lambda: (obs(), obs({"happy": 0.4, "sad": 0.15, "neutral": 0.45}))),
-    ("emotion_improved", lambda: (obs(), obs({"neutral": 0.5, "happy": 0.45, "sad": 0.05})),
-     lambda: (obs(), obs({"neutral": 0.5, "happy": 0.4, "sad": 0.1}))),
-    ("emotion_worsened", lambda: (obs(), obs({"neutral": 0.5, "happy": 0.25, "sad": 0.25})),
-     lambda: (obs(), obs({"neutral": 0.5, "happy": 0.3, "sad": 0.2}))),
-    ("engaged", lambda: (obs(gaze={"contact": 0.5, "left": 0.5}), obs(gaze={"contact": 0.62, "left": 0.38})),
-     lambda: (obs(gaze={"contact": 0.5, "left": 0.5}), obs(gaze={"contact": 0.58, "left": 0.42}))),
-    ("distracted",
-     lambda: (obs(gaze={"contact": 0.35, "down": 0.65}), obs(gaze={"contact": 0.28, "down": 0.72})),
-     lambda: (obs(gaze={"contact": 0.35, "down": 0.65}), obs(gaze={"contact": 0.32, "down": 0.68}))),
-    ("gaze_improved", lambda: (obs(), obs(gaze={"contact": 0.62, "down": 0.38})),
-     lambda: (obs(), obs(gaze={"contact": 0.57, "down": 0.43}))),
-    ("gaze_worsened", lambda: (obs(), obs(gaze={"contact": 0.28, "down": 0.72})),
-     lambda: (obs(), obs(gaze={"contact": 0.33, "down": 0.67}))),
-    ("averting_sideways", lambda: (obs(), obs(gaze={"contact": 0.38, "left": 0.32, "right": 0.3})),
-     lambda: (obs(), obs(gaze={"contact": 0.42, "left": 0.3, "right": 0.28}))),
-    ("looking_down", lambda: (obs(), obs(gaze={"contact": 0.45, "down": 0.4, "left": 0.15})),
-     lambda: (obs(), obs(gaze={"contact": 0.45, "down": 0.3, "left": 0.25}))),
+    (
+        "positive_emotion",
+        lambda: (obs(), obs({"happy": 0.5, "neutral": 0.5})),
+        lambda: (obs(), obs({"happy": 0.45, "neutral": 0.55})),
+    ),
+    (
+        "negative_emotion",
+        lambda: (obs(), obs({"sad": 0.42, "neutral": 0.58})),
+        lambda: (obs(), obs({"sad": 0.36, "neutral": 0.58, "happy": 0.06})),
+    ),
+    (
+        "neutral_emotion",
+        lambda: (obs(), obs({"neutral": 0.62, "happy": 0.38})),
+        lambda: (obs(), obs({"neutral": 0.56, "happy": 0.44})),
+    ),
+    (
+        "mixed_emotion",
+        lambda: (obs(), obs({"happy": 0.4, "sad": 0.3, "neutral": 0.3})),
+        lambda: (obs(), obs({"happy": 0.4, "sad": 0.15, "neutral": 0.45})),
+    ),
+    (
+        "emotion_improved",
+        lambda: (obs(), obs({"neutral": 0.5, "happy": 0.45, "sad": 0.05})),
+        lambda: (obs(), obs({"neutral": 0.5, "happy": 0.4, "sad": 0.1})),
+    ),
+    (
+        "emotion_worsened",
+        lambda: (obs(), obs({"neutral": 0.5, "happy": 0.25, "sad": 0.25})),
+        lambda: (obs(), obs({"neutral": 0.5, "happy": 0.3, "sad": 0.2})),
+    ),
+    (
+        "engaged",
+        lambda: (obs(gaze={"contact": 0.5, "left": 0.5}), obs(gaze={"contact": 0.62, "left": 0.38})),
+        lambda: (obs(gaze={"contact": 0.5, "left": 0.5}), obs(gaze={"contact": 0.58, "left": 0.42})),
+    ),
+    (
+        "distracted",
+        lambda: (obs(gaze={"contact": 0.35, "down": 0.65}), obs(gaze={"contact": 0.28, "down": 0.72})),
+        lambda: (obs(gaze={"contact": 0.35, "down": 0.65}), obs(gaze={"contact": 0.32, "down": 0.68})),
+    ),
+    (
+        "gaze_improved",
+        lambda: (obs(), obs(gaze={"contact": 0.62, "down": 0.38})),
+        lambda: (obs(), obs(gaze={"contact": 0.57, "down": 0.43})),
+    ),
+    (
+        "gaze_worsened",
+        lambda: (obs(), obs(gaze={"contact": 0.28, "down": 0.72})),
+        lambda: (obs(), obs(gaze={"contact": 0.33, "down": 0.67})),
+    ),
+    (
+        "averting_sideways",
+        lambda: (obs(), obs(gaze={"contact": 0.38, "left": 0.32, "right": 0.3})),
+        lambda: (obs(), obs(gaze={"contact": 0.42, "left": 0.3, "right": 0.28})),
+    ),
+    (
+        "looking_down",
+        lambda: (obs(), obs(gaze={"contact": 0.45, "down": 0.4, "left": 0.15})),
+        lambda: (obs(), obs(gaze={"contact": 0.45, "down": 0.3, "left": 0.25})),
+    ),
     ("over_talking", lambda: (obs(user_speech_time=0.8), obs()), lambda: (obs(user_speech_time=0.7), obs())),
     ("short_answer", lambda: (obs(user_speech_time=0.1), obs()), lambda: (obs(user_speech_time=0.14), obs())),
-    ("curious_user", lambda: (obs(number_of_question_asked=4), obs()),
-     lambda: (obs(number_of_question_asked=3), obs())),
-    ("face_missing", lambda: (obs(triggered={"face_lost": 1}), obs()),
-     lambda: (obs(triggered={"face_lost": 0}), obs())),
-    ("user_comfortable",
-     lambda: (obs(), obs({"happy": 0.55, "neutral": 0.45}, {"contact": 0.62, "left": 0.38})),
-     lambda: (obs(), obs({"happy": 0.55, "neutral": 0.45}, {"contact": 0.55, "left": 0.45}))),
-    ("user_uncomfortable",
-     lambda: (obs(), obs({"sad": 0.45, "neutral": 0.55}, {"contact": 0.25, "left": 0.75})),
-     lambda: (obs(), obs({"sad": 0.45, "neutral": 0.55}, {"contact": 0.32, "left": 0.68}))),
-    ("clear_improvement", lambda: (obs(), obs({"neutral": 0.5, "happy": 0.45, "sad": 0.05},
-                                              {"contact": 0.62, "down": 0.38})),
-     lambda: (obs(), obs({"neutral": 0.5, "happy": 0.45, "sad": 0.05}, {"contact": 0.55, "down": 0.45}))),
-    ("clear_deterioration", lambda: (obs(), obs({"neutral": 0.5, "happy": 0.25, "sad": 0.25},
-                                                {"contact": 0.28, "down": 0.72})),
-     lambda: (obs(), obs({"neutral": 0.5, "happy": 0.25, "sad": 0.25}, {"contact": 0.35, "down": 0.65}))),
-    ("reaction_better", lambda: (obs(), obs(gaze={"contact": 0.62, "down": 0.38})),
-     lambda: (obs(), obs(gaze={"contact": 0.57, "down": 0.43}))),
-    ("reaction_worse", lambda: (obs(), obs(gaze={"contact": 0.28, "down": 0.72})),
-     lambda: (obs(), obs(gaze={"contact": 0.33, "down": 0.67}))),
-    ("missed_adaptation", lambda: (obs(), obs({"sad": 0.45, "neutral": 0.55})),
-     lambda: (obs(), obs({"sad": 0.38, "neutral": 0.56, "happy": 0.06}))),
+    (
+        "curious_user",
+        lambda: (obs(number_of_question_asked=4), obs()),
+        lambda: (obs(number_of_question_asked=3), obs()),
+    ),
+    (
+        "face_missing",
+        lambda: (obs(triggered={"face_lost": 1}), obs()),
+        lambda: (obs(triggered={"face_lost": 0}), obs()),
+    ),
+    (
+        "user_comfortable",
+        lambda: (obs(), obs({"happy": 0.55, "neutral": 0.45}, {"contact": 0.62, "left": 0.38})),
+        lambda: (obs(), obs({"happy": 0.55, "neutral": 0.45}, {"contact": 0.55, "left": 0.45})),
+    ),
+    (
+        "user_uncomfortable",
+        lambda: (obs(), obs({"sad": 0.45, "neutral": 0.55}, {"contact": 0.25, "left": 0.75})),
+        lambda: (obs(), obs({"sad": 0.45, "neutral": 0.55}, {"contact": 0.32, "left": 0.68})),
+    ),
+    (
+        "clear_improvement",
+        lambda: (obs(), obs({"neutral": 0.5, "happy": 0.45, "sad": 0.05}, {"contact": 0.62, "down": 0.38})),
+        lambda: (obs(), obs({"neutral": 0.5, "happy": 0.45, "sad": 0.05}, {"contact": 0.55, "down": 0.45})),
+    ),
+    (
+        "clear_deterioration",
+        lambda: (obs(), obs({"neutral": 0.5, "happy": 0.25, "sad": 0.25}, {"contact": 0.28, "down": 0.72})),
+        lambda: (obs(), obs({"neutral": 0.5, "happy": 0.25, "sad": 0.25}, {"contact": 0.35, "down": 0.65})),
+    ),
+    (
+        "reaction_better",
+        lambda: (obs(), obs(gaze={"contact": 0.62, "down": 0.38})),
+        lambda: (obs(), obs(gaze={"contact": 0.57, "down": 0.43})),
+    ),
+    (
+        "reaction_worse",
+        lambda: (obs(), obs(gaze={"contact": 0.28, "down": 0.72})),
+        lambda: (obs(), obs(gaze={"contact": 0.33, "down": 0.67})),
+    ),
+    (
+        "missed_adaptation",
+        lambda: (obs(), obs({"sad": 0.45, "neutral": 0.55})),
+        lambda: (obs(), obs({"sad": 0.38, "neutral": 0.56, "happy": 0.06})),
+    ),
 ]
 
 
@@ -108,8 +175,15 @@ def test_fact_fires_and_near_miss_does_not(talkative: RuleEngine, fact: str, hit
     assert fact not in derived(talkative, before, after)
 
 
-_ATTR = {"volume": "volume", "speech_rate": "speech_rate", "pitch": "pitch", "gesture": "gesture_style",
-         "movements": "movements", "robot_gaze": "gaze", "strategy": "gaze_strategy"}
+_ATTR = {
+    "volume": "volume",
+    "speech_rate": "speech_rate",
+    "pitch": "pitch",
+    "gesture": "gesture_style",
+    "movements": "movements",
+    "robot_gaze": "gaze",
+    "strategy": "gaze_strategy",
+}
 
 
 def _robot(field: str, value: str) -> ExpressiveState:
@@ -172,7 +246,8 @@ def test_paper_notation_rule_with_emotion_facts() -> None:
     """The paper's mixed-emotion rule, verbatim in spirit, on emotion facts (quoted names)."""
     from simulator.expert_system.language import parse_rules
 
-    rf = parse_rules("""
+    rf = parse_rules(
+        """
 rule positive_emotion priority 10: all('emotion' & 'happy' & share >= 0.5) then emit positive_emotion
 rule negative_emotion priority 10: all('emotion' & 'sad' & share >= 0.7) then emit negative_emotion
 rule neutral_emotion priority 10: all('emotion' & 'neutral' & share >= 0.7) then emit neutral_emotion
@@ -182,14 +257,15 @@ rule mixed priority 15:
     then emit mixed_emotion
 rule is_mixed priority 90: all(mixed_emotion) then label bad
 rule default priority 99: all(sample) then label neutral
-""", "paper.rules")
+""",
+        "paper.rules",
+    )
     eng = RuleEngine(rf, "paper")
     j = eng.judge(obs(), ExpressiveState(), "nothing", obs({"happy": 0.4, "sad": 0.6}))
     assert j.label == "bad" and "mixed_emotion" in j.derived()
     j = eng.judge(obs(), ExpressiveState(), "nothing", obs({"happy": 0.6, "sad": 0.4}))
     # none() sees positive_emotion, emitted at an earlier level, so mixed_emotion does not fire
     assert j.label == "neutral" and "mixed_emotion" not in j.derived()
-
 
 
 _CONTENTION = """
@@ -243,6 +319,7 @@ def test_engine_is_safe_under_real_thread_contention() -> None:
     import sys
 
     root = REPO_ROOT
-    proc = subprocess.run([sys.executable, "-c", _CONTENTION], cwd=root, capture_output=True, text=True,
-                          timeout=240)
+    proc = subprocess.run(
+        [sys.executable, "-c", _CONTENTION], cwd=root, capture_output=True, text=True, timeout=240
+    )
     assert proc.returncode == 0 and proc.stdout.strip() == "ok", proc.stderr[-2000:]

@@ -17,8 +17,9 @@ def _run(tmp_path: Path, body: str, **options: object) -> list[dict[str, object]
     script = tmp_path / "s.yaml"
     script.write_text('version: "1"\nname: s\n' + body, encoding="utf-8")
     log = tmp_path / "s.jsonl"
-    result = run_session(SessionConfig(script=script, decision="random", log=log, transcript=False,
-                                       **options))  # type: ignore[arg-type]
+    result = run_session(
+        SessionConfig(script=script, decision="random", log=log, transcript=False, **options)
+    )  # type: ignore[arg-type]
     assert result.ok, [t.error for t in result.talks]
     return [json.loads(line) for line in log.read_text(encoding="utf-8").splitlines()]
 
@@ -26,7 +27,9 @@ def _run(tmp_path: Path, body: str, **options: object) -> list[dict[str, object]
 def test_the_face_present_at_the_start_is_seen(tmp_path: Path) -> None:
     """The simulated user sits down before the activity starts: a first-step ``wait_for:
     face_found`` returns at once with that event, and ``perception.face_present`` is true."""
-    events = _run(tmp_path, """steps:
+    events = _run(
+        tmp_path,
+        """steps:
   - wait_for: face_found
     timeout: 5
     store: seen
@@ -37,7 +40,8 @@ def test_the_face_present_at_the_start_is_seen(tmp_path: Path) -> None:
       - log: "face at start"
     else:
       - log: "no face at start"
-""")
+""",
+    )
     logs = [e["data"]["message"] for e in events if e["type"] == "LogMessage"]
     assert "face at start" in logs and "no face" not in logs
     started = next(e["t"] for e in events if e["type"] == "ActivityStarted")
@@ -46,18 +50,23 @@ def test_the_face_present_at_the_start_is_seen(tmp_path: Path) -> None:
 
 
 def test_a_wait_for_on_a_state_that_does_not_hold_still_waits(tmp_path: Path) -> None:
-    events = _run(tmp_path, """steps:
+    events = _run(
+        tmp_path,
+        """steps:
   - wait_for: face_lost
     timeout: 3
     on_timeout:
       - log: "still there"
-""")
+""",
+    )
     assert [e["data"]["message"] for e in events if e["type"] == "LogMessage"][-1] == "still there"
 
 
 def test_questions_and_answers_have_text_in_simulation(tmp_path: Path) -> None:
     """``when: "event.text != ''"`` fires, and ``{event.text}`` prints what the user asked."""
-    events = _run(tmp_path, """handlers:
+    events = _run(
+        tmp_path,
+        """handlers:
   - name: heard
     on: question_detected
     when: "event.text != ''"
@@ -68,9 +77,14 @@ steps:
   - repeat: 6
     steps:
       - ask: "Tell me about yourself."
-""", seed=1)
-    asked = [e["data"]["message"] for e in events if e["type"] == "LogMessage"
-             and str(e["data"]["message"]).startswith("asked: ")]
+""",
+        seed=1,
+    )
+    asked = [
+        e["data"]["message"]
+        for e in events
+        if e["type"] == "LogMessage" and str(e["data"]["message"]).startswith("asked: ")
+    ]
     assert asked and all(len(m) > len("asked: ") + 5 for m in asked)
     texts = [e["data"]["text"] for e in events if e["type"] == "SpeechEnded"]
     assert texts and all(texts)
@@ -95,8 +109,9 @@ def test_texts_do_not_change_the_simulated_behaviour() -> None:
 
     user = create_user("talkative", None, 5)
     other = create_user("talkative", None, 5)
-    other.generator.persona = dataclasses.replace(other.profile, phrases={"answers": ("a",),
-                                                                          "questions": ("q?",)})
+    other.generator.persona = dataclasses.replace(
+        other.profile, phrases={"answers": ("a",), "questions": ("q?",)}
+    )
     for u in (user, other):
         u.start_talk(0, "human")
     for _ in range(12):

@@ -47,8 +47,7 @@ def test_probabilities_equal_lightgbm_bit_for_bit(small: Any, tmp_path: Path) ->
     assert c.predict_proba(X[:0]).shape == (0, 3)
 
 
-def test_block_sums_are_what_would_differ_without_the_sequential_codegen(small: Any,
-                                                                         tmp_path: Path) -> None:
+def test_block_sums_are_what_would_differ_without_the_sequential_codegen(small: Any, tmp_path: Path) -> None:
     """The test above can fail: lleaves' own block summation rounds differently."""
     import lleaves
 
@@ -80,9 +79,11 @@ def test_cache_is_reused_keyed_and_corrupt_entries_recompile(small: Any, tmp_pat
     assert np.array_equal(again.predict_proba(X), want)
     other = CompiledLightGBM.for_model(model, cache_dir=tmp_path, options=CompileOptions(fblocksize=5))
     assert other is not None and other.key != first.key  # options are part of the key
-    for damage in (lambda: obj.write_bytes(obj.read_bytes()[:1000]),       # truncated object
-                   lambda: obj.write_bytes(b"\0" * int(info["size"])),     # garbage, right size
-                   lambda: meta.write_text("{not json")):                  # broken metadata
+    for damage in (
+        lambda: obj.write_bytes(obj.read_bytes()[:1000]),  # truncated object
+        lambda: obj.write_bytes(b"\0" * int(info["size"])),  # garbage, right size
+        lambda: meta.write_text("{not json"),
+    ):  # broken metadata
         damage()
         assert CompiledLightGBM.for_model(model, cache_dir=tmp_path, compile=False) is None
         fixed = CompiledLightGBM.for_model(model, cache_dir=tmp_path)
@@ -91,9 +92,7 @@ def test_cache_is_reused_keyed_and_corrupt_entries_recompile(small: Any, tmp_pat
     assert not list(tmp_path.glob("*.tmp")) and not list(tmp_path.glob(".model.*"))
 
 
-def test_a_cached_model_is_loaded_once_per_process_until_its_files_change(
-    small: Any, tmp_path: Path
-) -> None:
+def test_a_cached_model_is_loaded_once_per_process_until_its_files_change(small: Any, tmp_path: Path) -> None:
     model, X, _ = small
     assert CompiledLightGBM.for_model(model, cache_dir=tmp_path) is not None  # compiles
     loaded = CompiledLightGBM.for_model(model, cache_dir=tmp_path)
@@ -121,8 +120,8 @@ def test_without_lleaves_lightgbm_predicts(small: Any, monkeypatch: pytest.Monke
 
 
 def test_job_interview_logs_are_byte_identical_compiled_or_not(
-        small: Any, tmp_path: Path, caplog: pytest.LogCaptureFixture,
-        monkeypatch: pytest.MonkeyPatch) -> None:
+    small: Any, tmp_path: Path, caplog: pytest.LogCaptureFixture, monkeypatch: pytest.MonkeyPatch
+) -> None:
     monkeypatch.setenv("HRI_DATA_DIR", str(tmp_path / "data"))
     model, _, meta = small
     path = save_model(model, tmp_path / "small.hrimodel", meta)
@@ -130,8 +129,24 @@ def test_job_interview_logs_are_byte_identical_compiled_or_not(
     caplog.set_level(logging.INFO, logger="framework.decision.mpc")
     for mode in ("never", "always", "auto"):
         logs[mode] = tmp_path / f"{mode}.jsonl"
-        args = ["run", str(INTERVIEW), "--model", str(path), "--seed", "5", "--talks", "2", "--adapt",
-                "--horizon", "2", "--log", str(logs[mode]), "-q", "--decision-option", f"compiled={mode}"]
+        args = [
+            "run",
+            str(INTERVIEW),
+            "--model",
+            str(path),
+            "--seed",
+            "5",
+            "--talks",
+            "2",
+            "--adapt",
+            "--horizon",
+            "2",
+            "--log",
+            str(logs[mode]),
+            "-q",
+            "--decision-option",
+            f"compiled={mode}",
+        ]
         assert main(args) == 0
     used = [r.getMessage() for r in caplog.records if "MPC scores with" in r.getMessage()]
     assert len(used) == 4  # always: the model and the 2 adapted ones; auto: the model, from the cache
@@ -140,8 +155,9 @@ def test_job_interview_logs_are_byte_identical_compiled_or_not(
     assert logs["auto"].read_bytes() == logs["never"].read_bytes()
 
 
-def test_compile_model_command(small: Any, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-                               capsys: pytest.CaptureFixture[str]) -> None:
+def test_compile_model_command(
+    small: Any, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
     monkeypatch.setenv("HRI_DATA_DIR", str(tmp_path / "data"))
     model, _, meta = small
     path = save_model(model, tmp_path / "small.hrimodel", meta)

@@ -37,8 +37,11 @@ def _fitted(name: str) -> Any:
 @pytest.mark.parametrize("name", ["dt", "rf", "adaboost", "lgbm", "knn", "one_rule", "random"])
 def test_round_trip(name: str, tmp_path: Path) -> None:
     model = _fitted(name)
-    path = save_model(model, tmp_path / f"{name}.hrimodel", {"dataset": "d.csv", "rows": 300, "seed": 0,
-                                                               "metrics": {"macro_f1": 0.5}})
+    path = save_model(
+        model,
+        tmp_path / f"{name}.hrimodel",
+        {"dataset": "d.csv", "rows": 300, "seed": 0, "metrics": {"macro_f1": 0.5}},
+    )
     loaded = load_model(path)
     assert loaded.metadata["rows"] == 300 and loaded.metadata["metrics"]["macro_f1"] == 0.5
     assert loaded.header["schema_version"] == FEATURE_SCHEMA_VERSION
@@ -67,15 +70,18 @@ def test_same_model_same_bytes(tmp_path: Path) -> None:
 
 
 def _split(path: Path) -> tuple[dict[str, Any], bytes]:
-    raw = path.read_bytes()[len(MAGIC):]
+    raw = path.read_bytes()[len(MAGIC) :]
     head, payload = raw.split(b"\n", 1)
     return json.loads(head), payload
 
 
 def _write(path: Path, header: dict[str, Any], payload: bytes, fix_checksum: bool = True) -> Path:
     if fix_checksum:
-        header = {**header, "payload_size": len(payload),
-                  "payload_sha256": hashlib.sha256(payload).hexdigest()}
+        header = {
+            **header,
+            "payload_size": len(payload),
+            "payload_sha256": hashlib.sha256(payload).hexdigest(),
+        }
     path.write_bytes(MAGIC + json.dumps(header).encode() + b"\n" + payload)
     return path
 
@@ -147,8 +153,14 @@ def _old_pickle_file(model: Any, path: Path) -> Path:
     buf = io.BytesIO()
     joblib.dump(model, buf)
     payload = zlib.compress(buf.getvalue(), 6)
-    header = {"schema_version": FEATURE_SCHEMA_VERSION, "model": model.name, "params": model.get_params(),
-              "n_features": 38, "payload_format": "joblib", "metadata": {"rows": 300}}
+    header = {
+        "schema_version": FEATURE_SCHEMA_VERSION,
+        "model": model.name,
+        "params": model.get_params(),
+        "n_features": 38,
+        "payload_format": "joblib",
+        "metadata": {"rows": 300},
+    }
     return write_model_file(path, header, payload, version=1)
 
 
@@ -177,20 +189,24 @@ def test_old_lightgbm_files_still_load(tmp_path: Path) -> None:
     assert format_version(old) == 1
     assert np.array_equal(load_model(old).model.predict_proba(X), model.predict_proba(X))
     with pytest.raises(ModelFileError, match="payload format 'hri-state' is not one of format 1's"):
-        load_model(write_model_file(tmp_path / "odd.hrimodel", {**header, "payload_format": "hri-state"},
-                                    payload, version=1))
+        load_model(
+            write_model_file(
+                tmp_path / "odd.hrimodel", {**header, "payload_format": "hri-state"}, payload, version=1
+            )
+        )
 
 
 def test_unknown_format_version(tmp_path: Path) -> None:
     path = save_model(_fitted("dt"), tmp_path / "m.hrimodel")
-    path.write_bytes(b"ADAPTIVE-HRI-MODEL 9" + path.read_bytes()[len(MAGIC) - 1:])
+    path.write_bytes(b"ADAPTIVE-HRI-MODEL 9" + path.read_bytes()[len(MAGIC) - 1 :])
     with pytest.raises(ModelFileError, match="model file format '9' is not supported"):
         load_model(path)
 
 
 @pytest.mark.parametrize("variant", list(PICKLE_VARIANTS))
-@pytest.mark.parametrize("version, fmt", [(1, "joblib"), (2, "joblib"), (2, "hri-state"),
-                                          (2, "lightgbm-text")])
+@pytest.mark.parametrize(
+    "version, fmt", [(1, "joblib"), (2, "joblib"), (2, "hri-state"), (2, "lightgbm-text")]
+)
 def test_probe_pickles_never_run_without_trust(variant: str, version: int, fmt: str, tmp_path: Path) -> None:
     """The probe's four routes to subprocess.Popen (issue 11), each in a file whose header
     and checksum are valid: loading without trust fails with one line and runs nothing."""
@@ -198,8 +214,13 @@ def test_probe_pickles_never_run_without_trust(variant: str, version: int, fmt: 
     module, attr = PICKLE_VARIANTS[variant]
     payload = zlib.compress(popen_pickle(module, attr, ["/bin/sh", "-c", f"touch {canary}"]))
     name = "lgbm" if fmt == "lightgbm-text" else "dt"
-    header = {"schema_version": FEATURE_SCHEMA_VERSION, "model": name, "params": {}, "n_features": 38,
-              "payload_format": fmt}
+    header = {
+        "schema_version": FEATURE_SCHEMA_VERSION,
+        "model": name,
+        "params": {},
+        "n_features": 38,
+        "payload_format": fmt,
+    }
     path = write_model_file(tmp_path / "evil.hrimodel", header, payload, version=version)
     with pytest.raises(ModelFileError) as info:
         load_model(path)
@@ -225,8 +246,13 @@ def test_probe_pickles_are_live(variant: str, tmp_path: Path) -> None:
         pytest.skip(f"{module} is not importable here")
     canary = tmp_path / "canary"
     payload = zlib.compress(popen_pickle(module, attr, ["/bin/sh", "-c", f"touch {canary}"]))
-    header = {"schema_version": FEATURE_SCHEMA_VERSION, "model": "dt", "params": {}, "n_features": 38,
-              "payload_format": "joblib"}
+    header = {
+        "schema_version": FEATURE_SCHEMA_VERSION,
+        "model": "dt",
+        "params": {},
+        "n_features": 38,
+        "payload_format": "joblib",
+    }
     path = write_model_file(tmp_path / "evil.hrimodel", header, payload, version=1)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -279,9 +305,14 @@ def test_unfitted_model_cannot_be_saved(tmp_path: Path) -> None:
         save_model(make_user_model("dt"), tmp_path / "m.hrimodel")
 
 
-@pytest.mark.parametrize("bad, match", [(np.full((14, 3), np.nan), "not finite"),
-                                        (np.ones((14, 2)) / 2, "shape"),
-                                        (np.full((14, 3), 2.0), "not probabilities")])
+@pytest.mark.parametrize(
+    "bad, match",
+    [
+        (np.full((14, 3), np.nan), "not finite"),
+        (np.ones((14, 2)) / 2, "shape"),
+        (np.full((14, 3), 2.0), "not probabilities"),
+    ],
+)
 def test_decisions_refuse_what_is_not_probabilities(bad: np.ndarray, match: str) -> None:
     """Defence in depth behind the file checks: the MPC scores only (n, 3) finite probabilities."""
     from framework.decision.mpc import plan
@@ -297,8 +328,9 @@ def test_decisions_refuse_what_is_not_probabilities(bad: np.ndarray, match: str)
         plan(Broken(), np.zeros(37), list(ADAPTIVE_ACTIONS))
 
 
-def test_metadata_cannot_make_the_mpc_read_another_file(tmp_path: Path,
-                                                        caplog: pytest.LogCaptureFixture) -> None:
+def test_metadata_cannot_make_the_mpc_read_another_file(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
     from framework.decision.mpc import MPCDecision
 
     secret = tmp_path / "secret.txt"

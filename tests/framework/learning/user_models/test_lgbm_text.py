@@ -109,8 +109,9 @@ def _one_line(stderr: str, path: Path) -> str:
 
 @pytest.mark.timeout(600)
 @pytest.mark.parametrize("name", list(LGBM_VARIANTS))
-def test_variant_is_refused_everywhere_in_a_subprocess(name: str, model_file: Path, model_text: str,
-                                                       tmp_path: Path) -> None:
+def test_variant_is_refused_everywhere_in_a_subprocess(
+    name: str, model_file: Path, model_text: str, tmp_path: Path
+) -> None:
     path = _variant_file(model_file, LGBM_VARIANTS[name][1](model_text), tmp_path, name)
     script = INTERVIEW
     out: dict[str, Any] = run_isolated(_CHILD, str(path), str(script), timeout=120)
@@ -124,8 +125,9 @@ def test_variant_is_refused_everywhere_in_a_subprocess(name: str, model_file: Pa
         _one_line(res["stderr"], path)
 
 
-def test_header_and_checksum_valid_but_crafted_payload(model_file: Path, model_text: str,
-                                                       tmp_path: Path) -> None:
+def test_header_and_checksum_valid_but_crafted_payload(
+    model_file: Path, model_text: str, tmp_path: Path
+) -> None:
     crafted = model_text
     for tree in (1, 4):  # both trees of class 1
         crafted = edit_tree(crafted, tree, "leaf_value", lambda v: ["1e+308"] * len(v))
@@ -137,32 +139,41 @@ def test_header_and_checksum_valid_but_crafted_payload(model_file: Path, model_t
         load_model(path)
 
 
-@pytest.mark.parametrize("edit, match", [
-    (lambda t: t.replace("[machines: ]", "[machines: 10.0.0.1:12400,10.0.0.2:12400]"), r"\[machines"),
-    (lambda t: t.replace("[num_machines: 1]", "[num_machines: 2]"), "num_machines"),
-    (lambda t: t.replace("[forcedsplits_filename: ]", "[forcedsplits_filename: /etc/passwd]"),
-     "forcedsplits_filename"),
-    (lambda t: t.replace("end of parameters\n", "end of parameters\n\nparser:\n{}\nend of parser\n"),
-     "got 'parser:'"),
-    (lambda t: edit_tree(t, 0, "leaf_value", lambda v: ["inf"] + v[1:]), "not a number"),
-    (lambda t: edit_tree(t, 0, "leaf_value", lambda v: ["1e+999"] + v[1:]), "not a finite number"),
-    (lambda t: edit_tree(t, 0, "threshold", lambda v: ["1_0"] + v[1:]), "not a number"),
-    (lambda t: edit_tree(t, 0, "left_child", lambda v: ["1 "] + v[1:]), "'' is not an integer"),
-    (lambda t: edit_tree(t, 0, "leaf_weight", lambda v: ["1 "] + v[1:]), "empty value"),
-    (lambda t: resize(t.replace("num_cat=0\n", "num_cat=0\nnum_cat=0\n", 1)), "keys repeated"),
-    (lambda t: resize(t.replace("is_linear=0\n", "is_linear=1\n", 1)), "linear trees"),
-    (lambda t: resize(t.replace("shrinkage=1\n", "shrinkage=1\nleaf_const=0\n", 1)), "unexpected key"),
-    (lambda t: t.replace("version=v4", "version=v3"), "version"),
-    (lambda t: t.replace("objective=multiclass num_class:3", "objective=multiclass num_class:7"),
-     "objective"),
-    (lambda t: t.replace("label_index=0\n", "label_index=0\naverage_output\n"), "unexpected line"),
-    (lambda t: t.replace("\n", "\r\n", 3), "control character"),
-    (lambda t: t.replace("Column_3", "Column_\u00e93", 1), "non-ASCII"),
-    (lambda t: t[: t.index("end of trees")], "end of trees"),
-    (lambda t: t + "more\n", "unexpected line"),
-    (lambda t: "tree\nversion=v4\n", "no trees"),
-    (lambda t: "not a model", "not a LightGBM text model"),
-])
+@pytest.mark.parametrize(
+    "edit, match",
+    [
+        (lambda t: t.replace("[machines: ]", "[machines: 10.0.0.1:12400,10.0.0.2:12400]"), r"\[machines"),
+        (lambda t: t.replace("[num_machines: 1]", "[num_machines: 2]"), "num_machines"),
+        (
+            lambda t: t.replace("[forcedsplits_filename: ]", "[forcedsplits_filename: /etc/passwd]"),
+            "forcedsplits_filename",
+        ),
+        (
+            lambda t: t.replace("end of parameters\n", "end of parameters\n\nparser:\n{}\nend of parser\n"),
+            "got 'parser:'",
+        ),
+        (lambda t: edit_tree(t, 0, "leaf_value", lambda v: ["inf"] + v[1:]), "not a number"),
+        (lambda t: edit_tree(t, 0, "leaf_value", lambda v: ["1e+999"] + v[1:]), "not a finite number"),
+        (lambda t: edit_tree(t, 0, "threshold", lambda v: ["1_0"] + v[1:]), "not a number"),
+        (lambda t: edit_tree(t, 0, "left_child", lambda v: ["1 "] + v[1:]), "'' is not an integer"),
+        (lambda t: edit_tree(t, 0, "leaf_weight", lambda v: ["1 "] + v[1:]), "empty value"),
+        (lambda t: resize(t.replace("num_cat=0\n", "num_cat=0\nnum_cat=0\n", 1)), "keys repeated"),
+        (lambda t: resize(t.replace("is_linear=0\n", "is_linear=1\n", 1)), "linear trees"),
+        (lambda t: resize(t.replace("shrinkage=1\n", "shrinkage=1\nleaf_const=0\n", 1)), "unexpected key"),
+        (lambda t: t.replace("version=v4", "version=v3"), "version"),
+        (
+            lambda t: t.replace("objective=multiclass num_class:3", "objective=multiclass num_class:7"),
+            "objective",
+        ),
+        (lambda t: t.replace("label_index=0\n", "label_index=0\naverage_output\n"), "unexpected line"),
+        (lambda t: t.replace("\n", "\r\n", 3), "control character"),
+        (lambda t: t.replace("Column_3", "Column_\u00e93", 1), "non-ASCII"),
+        (lambda t: t[: t.index("end of trees")], "end of trees"),
+        (lambda t: t + "more\n", "unexpected line"),
+        (lambda t: "tree\nversion=v4\n", "no trees"),
+        (lambda t: "not a model", "not a LightGBM text model"),
+    ],
+)
 def test_other_edits_are_refused(model_text: str, edit: Any, match: str) -> None:
     with pytest.raises(LightGBMTextError, match=match):
         _check(edit(model_text))
@@ -185,8 +196,16 @@ def test_limits(model_text: str, monkeypatch: pytest.MonkeyPatch) -> None:
 
 def test_refit_never_sees_file_or_network_parameters(model_file: Path) -> None:
     booster = load_model(model_file).model.booster_
-    for key in ("machines", "num_machines", "local_listen_port", "data", "valid", "forcedsplits_filename",
-                "machine_list_filename", "parser_config_file"):
+    for key in (
+        "machines",
+        "num_machines",
+        "local_listen_port",
+        "data",
+        "valid",
+        "forcedsplits_filename",
+        "machine_list_filename",
+        "parser_config_file",
+    ):
         assert key not in booster.params
     assert booster.params["num_class"] == 3
 

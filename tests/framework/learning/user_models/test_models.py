@@ -68,8 +68,10 @@ def test_missing_class_keeps_its_column(name: str, data: tuple[np.ndarray, ...])
 
 def test_lightgbm_beats_the_baselines_by_a_clear_margin() -> None:
     ds = small_dataset(150)
-    f1 = {name: train_model(ds, name, SMALL.get(name, {}), seed=0).metrics.macro_f1  # type: ignore[union-attr]
-          for name in ("lgbm", "random", "one_rule")}
+    f1 = {
+        name: train_model(ds, name, SMALL.get(name, {}), seed=0).metrics.macro_f1  # type: ignore[union-attr]
+        for name in ("lgbm", "random", "one_rule")
+    }
     assert f1["lgbm"] > f1["random"] + 0.1, f1
     assert f1["lgbm"] > f1["one_rule"] + 0.1, f1
 

@@ -33,11 +33,22 @@ def _bits(a: np.ndarray) -> bytes:
     return np.ascontiguousarray(a, dtype=np.float64).tobytes()
 
 
-@pytest.mark.parametrize("name, outliers", [("dt", "none"), ("rf", "none"), ("rf", "lof"),
-                                            ("adaboost", "none"), ("knn", "none"), ("knn", "if"),
-                                            ("one_rule", "none"), ("random", "none")])
-def test_real_models_predict_bit_for_bit_the_same(name: str, outliers: str, data: Any,
-                                                   tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    "name, outliers",
+    [
+        ("dt", "none"),
+        ("rf", "none"),
+        ("rf", "lof"),
+        ("adaboost", "none"),
+        ("knn", "none"),
+        ("knn", "if"),
+        ("one_rule", "none"),
+        ("random", "none"),
+    ],
+)
+def test_real_models_predict_bit_for_bit_the_same(
+    name: str, outliers: str, data: Any, tmp_path: Path
+) -> None:
     res = train_model(data, name, PAPER_SMALL.get(name, {}), outliers=outliers, seed=3)
     X = data.model_inputs()
     path = save_model(res.model, tmp_path / "m.hrimodel", res.metadata)
@@ -130,12 +141,14 @@ def _set_child(field: str, value: int) -> Any:
     def edit(doc: dict[str, Any], arrays: list[np.ndarray]) -> None:
         arr = _arr(doc, arrays, field)
         arr[int(np.flatnonzero(arr >= 0)[0])] = value
+
     return edit
 
 
 def _tree_attr(key: str, value: Any) -> Any:
     def edit(doc: dict[str, Any], arrays: list[np.ndarray]) -> None:
         doc["model"]["state"]["estimator_"]["$estimator"]["attrs"]["tree_"]["$tree"][key] = value
+
     return edit
 
 
@@ -145,8 +158,10 @@ TREE_CASES: dict[str, tuple[Any, str]] = {
     "child_out_of_range": (_set_child("left_child", 10**6), "out of range"),
     "child_is_root": (_set_child("right_child", 0), "out of range"),
     "negative_child": (_set_child("left_child", -7), "out of range"),
-    "shared_child": (lambda d, a: _arr(d, a, "right_child").__setitem__(0, int(_arr(d, a, "left_child")[0])),
-                     "reached 2 times"),
+    "shared_child": (
+        lambda d, a: _arr(d, a, "right_child").__setitem__(0, int(_arr(d, a, "left_child")[0])),
+        "reached 2 times",
+    ),
     "feature_out_of_range": (lambda d, a: _arr(d, a, "feature").__setitem__(0, 500), "feature"),
     "nan_threshold": (lambda d, a: _arr(d, a, "threshold").__setitem__(0, np.nan), "not finite"),
     "negative_value": (lambda d, a: _arr(d, a, "value").__setitem__((0, 0, 0), -1.0), "negative"),
@@ -199,8 +214,11 @@ def _attr(key: str, value: Any) -> Any:
 
 OTHER_CASES: dict[str, tuple[Any, str, bool]] = {
     "estimator_class": (lambda d, a: _estimator(d).__setitem__("class", "Pipeline"), "not allowed", True),
-    "dotted_class": (lambda d, a: _estimator(d).__setitem__("class", "subprocess.Popen"), "not allowed",
-                     True),
+    "dotted_class": (
+        lambda d, a: _estimator(d).__setitem__("class", "subprocess.Popen"),
+        "not allowed",
+        True,
+    ),
     "dunder_attribute": (_attr("__class__", "x"), "not allowed", True),
     "method_attribute": (_attr("predict_proba", 1), "not allowed", True),
     "unknown_tag": (_state("x", {"$pickle": "gASV"}), "unknown tag", True),
@@ -210,11 +228,17 @@ OTHER_CASES: dict[str, tuple[Any, str, bool]] = {
     "object_dtype": (lambda d, a: d["arrays"][0].__setitem__("dtype", "|O"), "needs a dtype", False),
     "big_endian": (lambda d, a: d["arrays"][0].__setitem__("dtype", ">f8"), "needs a dtype", False),
     "shape_too_big": (lambda d, a: d["arrays"][0].__setitem__("shape", [10**9]), "bytes promised", False),
-    "unused_bytes": (lambda d, a: a.append(np.zeros(3)) or d["arrays"].append({"dtype": "<f8", "shape": [3]}),
-                     "not used", False),
+    "unused_bytes": (
+        lambda d, a: a.append(np.zeros(3)) or d["arrays"].append({"dtype": "<f8", "shape": [3]}),
+        "not used",
+        False,
+    ),
     "unregistered_model": (lambda d, a: d["model"].__setitem__("name", "evil"), "not registered", True),
-    "wrong_model_params": (lambda d, a: d["model"]["params"].__setitem__("exec", "x"), "unknown parameter",
-                           True),
+    "wrong_model_params": (
+        lambda d, a: d["model"]["params"].__setitem__("exec", "x"),
+        "unknown parameter",
+        True,
+    ),
     "layout": (lambda d, a: d.__setitem__("layout", 99), "layout", True),
 }
 
@@ -228,8 +252,9 @@ def test_crafted_state_is_refused(case: str, dt_file: Path, tmp_path: Path) -> N
     assert str(info.value).startswith(f"{path}: ") and "\n" not in str(info.value)
 
 
-def test_compressed_state_bomb_and_garbage(dt_file: Path, tmp_path: Path,
-                                           monkeypatch: pytest.MonkeyPatch) -> None:
+def test_compressed_state_bomb_and_garbage(
+    dt_file: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     import framework.learning.user_models.state as st
 
     header, payload = read_model_file(dt_file)
@@ -238,10 +263,13 @@ def test_compressed_state_bomb_and_garbage(dt_file: Path, tmp_path: Path,
     with pytest.raises(ModelFileError, match="more than the limit of 1000 bytes"):
         load_model(path)
     monkeypatch.undo()
-    for bad, match in ((payload + b"junk", "follow the compressed state"), (payload[:-4], "truncated"),
-                       (b"not zlib", "not zlib data"),
-                       (zlib.compress(b'{"a": NaN}\n'), "NaN"),
-                       (zlib.compress(b"[" * 100_000 + b"]" * 100_000 + b"\n"), "nested too deeply")):
+    for bad, match in (
+        (payload + b"junk", "follow the compressed state"),
+        (payload[:-4], "truncated"),
+        (b"not zlib", "not zlib data"),
+        (zlib.compress(b'{"a": NaN}\n'), "NaN"),
+        (zlib.compress(b"[" * 100_000 + b"]" * 100_000 + b"\n"), "nested too deeply"),
+    ):
         path = write_model_file(tmp_path / "bad.hrimodel", header, bad)
         with pytest.raises(ModelFileError, match=match):
             load_model(path)
@@ -267,9 +295,13 @@ def test_knn_and_generator_states_are_checked(data: Any, tmp_path: Path) -> None
 
     rnd = save_model(make_user_model("random").fit(X, y), tmp_path / "rnd.hrimodel")
     header, payload = read_model_file(rnd)
-    for state, match in (({"bit_generator": "MT19937"}, "PCG64"),
-                         ({"bit_generator": "PCG64", "state": {"state": 2**200, "inc": 1}, "has_uint32": 0,
-                           "uinteger": 0}, "PCG64")):
+    for state, match in (
+        ({"bit_generator": "MT19937"}, "PCG64"),
+        (
+            {"bit_generator": "PCG64", "state": {"state": 2**200, "inc": 1}, "has_uint32": 0, "uinteger": 0},
+            "PCG64",
+        ),
+    ):
         doc, arrays = _open(payload)
         doc["model"]["state"]["rng_"] = {"$generator": state}
         path = write_model_file(tmp_path / "r.hrimodel", header, _close(doc, arrays))
@@ -329,8 +361,9 @@ def plugins() -> Any:
         USER_MODELS.unregister(cls.name)
 
 
-def test_plugin_models_are_data_when_they_can_be(data: Any, tmp_path: Path, plugins: Any,
-                                                  caplog: pytest.LogCaptureFixture) -> None:
+def test_plugin_models_are_data_when_they_can_be(
+    data: Any, tmp_path: Path, plugins: Any, caplog: pytest.LogCaptureFixture
+) -> None:
     X, y = data.model_inputs(), data.y
     prior = _PriorModel().fit(X, y)
     path = save_model(prior, tmp_path / "prior.hrimodel")

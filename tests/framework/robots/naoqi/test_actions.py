@@ -26,8 +26,9 @@ NOISE = {("ALMemory", "getData"), ("ALMemory", "raiseEvent"), ("ALMemory", "subs
 
 
 def setters(standin: StandInRobot, since: int) -> list[tuple[str, str, tuple[Any, ...]]]:
-    return [(c.service, c.method, c.args) for c in standin.calls[since:]
-            if (c.service, c.method) not in NOISE]
+    return [
+        (c.service, c.method, c.args) for c in standin.calls[since:] if (c.service, c.method) not in NOISE
+    ]
 
 
 ACTION_CALLS: dict[str, tuple[list[str], list[tuple[str, str, tuple[Any, ...]]]]] = {
@@ -35,25 +36,42 @@ ACTION_CALLS: dict[str, tuple[list[str], list[tuple[str, str, tuple[Any, ...]]]]
     "nothing": ([], []),
     "louder": ([], [("ALTextToSpeech", "setVolume", (0.9,))]),
     "quieter": ([], [("ALTextToSpeech", "setVolume", (0.5,))]),
-    "gesture_normal": (["gesture_vivid"],
-                       [("ALAnimatedSpeech", "setBodyLanguageModeFromStr", ("contextual",))]),
+    "gesture_normal": (
+        ["gesture_vivid"],
+        [("ALAnimatedSpeech", "setBodyLanguageModeFromStr", ("contextual",))],
+    ),
     "gesture_calm": ([], [("ALAnimatedSpeech", "setBodyLanguageModeFromStr", ("disabled",))]),
     "gesture_vivid": ([], [("ALAnimatedSpeech", "setBodyLanguageModeFromStr", ("random",))]),
     "faster": ([], [("ALTextToSpeech", "setParameter", ("speed", 121.4))]),
     "slower": ([], [("ALTextToSpeech", "setParameter", ("speed", 78.6))]),
     "pitch_higher": ([], []),  # rendered by the \vct=\ tag of the next utterance
     "pitch_lower": ([], []),
-    "movements_off": ([], [("ALMotion", "setBreathEnabled", ("Body", False)),
-                           ("ALBackgroundMovement", "setEnabled", (False,)),
-                           ("ALListeningMovement", "setEnabled", (False,))]),
-    "movements_on": (["movements_off"], [("ALMotion", "setBreathEnabled", ("Body", True)),
-                                         ("ALBackgroundMovement", "setEnabled", (True,)),
-                                         ("ALListeningMovement", "setEnabled", (True,))]),
+    "movements_off": (
+        [],
+        [
+            ("ALMotion", "setBreathEnabled", ("Body", False)),
+            ("ALBackgroundMovement", "setEnabled", (False,)),
+            ("ALListeningMovement", "setEnabled", (False,)),
+        ],
+    ),
+    "movements_on": (
+        ["movements_off"],
+        [
+            ("ALMotion", "setBreathEnabled", ("Body", True)),
+            ("ALBackgroundMovement", "setEnabled", (True,)),
+            ("ALListeningMovement", "setEnabled", (True,)),
+        ],
+    ),
     "gaze_off": ([], [("ALBasicAwareness", "setEnabled", (False,)), ("ALTracker", "stopTracker", ())]),
-    "gaze_on": (["gaze_off"], [("ALBasicAwareness", "setEngagementMode", ("FullyEngaged",)),
-                               ("ALBasicAwareness", "setTrackingMode", ("Head",)),
-                               ("ALBasicAwareness", "setEnabled", (True,)),
-                               ("ALBasicAwareness", "resumeAwareness", ())]),
+    "gaze_on": (
+        ["gaze_off"],
+        [
+            ("ALBasicAwareness", "setEngagementMode", ("FullyEngaged",)),
+            ("ALBasicAwareness", "setTrackingMode", ("Head",)),
+            ("ALBasicAwareness", "setEnabled", (True,)),
+            ("ALBasicAwareness", "resumeAwareness", ()),
+        ],
+    ),
 }
 
 
@@ -119,8 +137,9 @@ def test_talk_start_renders_the_whole_default_state(standin: StandInRobot) -> No
     with_robot(standin, body)
 
 
-@pytest.mark.parametrize(("strategy", "mode"), [("stare", "FullyEngaged"), ("human", "SemiEngaged"),
-                                                 ("random", "Unengaged")])
+@pytest.mark.parametrize(
+    ("strategy", "mode"), [("stare", "FullyEngaged"), ("human", "SemiEngaged"), ("random", "Unengaged")]
+)
 def test_gaze_strategies(standin: StandInRobot, strategy: str, mode: str) -> None:
     async def body(env: Env) -> None:
         await env.robot.start_talk(0, strategy)
@@ -177,8 +196,11 @@ def test_gestures_use_the_style_and_fall_back_to_tags(standin: StandInRobot) -> 
         assert standin.calls_of("ALAnimationPlayer", "run")[-1].args == ("animations/Stand/Gestures/Yes_1",)
         await env.robot.gesture("dance")
         assert standin.calls_of("ALAnimationPlayer", "runTag")[-1].args == ("dance",)
-        await env.wait_event(ActionExecuted, name="gesture",
-                             params={"name": "dance", "style": "calm", "animation": "tag:dance"})
+        await env.wait_event(
+            ActionExecuted,
+            name="gesture",
+            params={"name": "dance", "style": "calm", "animation": "tag:dance"},
+        )
 
     with_robot(standin, body)
 
@@ -235,6 +257,7 @@ def test_a_cancelled_say_stops_the_robot_speaking(standin: StandInRobot) -> None
 
 def test_stop_stops_the_speech_and_the_gaze_movements(standin: StandInRobot) -> None:
     """RobotBackend.stop() (what Ctrl-C calls first): stopAll, and no more timed head movements."""
+
     async def body(env: Env) -> None:
         await env.robot.start_talk(0, "random")  # random gaze: a head movement every 1-3 clock s
         await wait_for_call(standin, "ALMotion", "setAngles")

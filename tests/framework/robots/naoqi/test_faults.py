@@ -136,8 +136,11 @@ def test_robot_killed_during_speech_ends_the_call_cleanly() -> None:
                 await asyncio.wait_for(task, 10.0)
             # the call in flight sees the service go, or the connection: whichever libqi tells first
             message = str(e.value)
-            assert message.startswith("lost ") and "on the robot at" in message or \
-                "lost the connection" in message, message
+            assert (
+                message.startswith("lost ")
+                and "on the robot at" in message
+                or "lost the connection" in message
+            ), message
             await env.wait_event(ErrorEvent)
             with pytest.raises(RobotDisconnected):  # later calls fail at once, clearly
                 await env.robot.apply_adaptive("louder")

@@ -14,8 +14,11 @@ def test_levels_to_naoqi_values() -> None:
     assert [mapping.volume_value(lv, 0.3, 0.9) for lv in ("low", "normal", "high")] == [0.5, 0.7, 0.9]
     assert mapping.volume_value("high", 0.3, 0.8) == 0.8  # the safety bound wins
     assert [mapping.speed_value(lv) for lv in ("low", "normal", "high")] == [78.6, 100.0, 121.4]
-    assert [mapping.pitch_tag(lv) for lv in ("low", "normal", "high")] == ["\\vct=90\\", "\\vct=100\\",
-                                                                          "\\vct=110\\"]
+    assert [mapping.pitch_tag(lv) for lv in ("low", "normal", "high")] == [
+        "\\vct=90\\",
+        "\\vct=100\\",
+        "\\vct=110\\",
+    ]
 
 
 def test_read_back_nearest_levels() -> None:
@@ -56,17 +59,33 @@ def test_unobservable_emotions_are_fear_and_disgust() -> None:
 
 
 def test_mood_mapping() -> None:
-    state = {"expressions": {"calm": [0.2, 1.0], "joy": [0.9, 0.8], "laughter": [1.0, 1.0],
-                             "excitement": [1.0, 1.0]}}
+    state = {
+        "expressions": {
+            "calm": [0.2, 1.0],
+            "joy": [0.9, 0.8],
+            "laughter": [1.0, 1.0],
+            "excitement": [1.0, 1.0],
+        }
+    }
     assert mapping.emotion_from_mood(state, 0.5) == ("happy", 0.72)
     assert mapping.emotion_from_mood({"expressions": {"anger": [0.4, 0.5]}}, 0.5) is None
     assert mapping.emotion_from_mood("junk", 0.5) is None
 
 
-@pytest.mark.parametrize(("text", "question"), [
-    ("what", True), ("<...> why <...>", True), ("can you repeat", True), ("is it okay", True),
-    ("yes", False), ("thank you", False), ("I can do it", False), ("ok?", True), ("", False),
-])
+@pytest.mark.parametrize(
+    ("text", "question"),
+    [
+        ("what", True),
+        ("<...> why <...>", True),
+        ("can you repeat", True),
+        ("is it okay", True),
+        ("yes", False),
+        ("thank you", False),
+        ("I can do it", False),
+        ("ok?", True),
+        ("", False),
+    ],
+)
 def test_question_detection(text: str, question: bool) -> None:
     assert mapping.is_question(mapping.strip_tags(text)) is question
 

@@ -50,6 +50,7 @@ def test_face_found_then_lost_by_empty_value_and_by_timeout(standin: StandInRobo
 
 def test_answer_maps_speech_question_gaze_emotion_and_silence() -> None:
     with running_standin(ScriptedPersonDriver(ANSWER)) as standin:
+
         async def body(env: Env) -> None:
             await env.wait_event(FaceFound)
             await env.robot.say("Tell me about yourself.", question=True)
@@ -76,6 +77,7 @@ def test_answer_maps_speech_question_gaze_emotion_and_silence() -> None:
 
 def test_no_silence_before_the_user_spoke() -> None:
     with running_standin(ScriptedPersonDriver([(0.1, GazeSample(direction="down"))])) as standin:
+
         async def body(env: Env) -> None:
             await env.robot.say("Any questions?", question=True)
             await env.wait_for(lambda m: len(env.events(GazeSample)) >= 8)  # 4 clock seconds of samples
@@ -101,6 +103,7 @@ def test_speech_while_the_robot_speaks_is_ignored(standin: StandInRobot) -> None
 
 def test_emotion_from_almood() -> None:
     with running_standin(ScriptedPersonDriver([(0.1, EmotionSample(emotion="sad"))])) as standin:
+
         async def body(env: Env) -> None:
             await env.robot.say("How was it?", question=True)
             e = await env.wait_event(EmotionSample)
@@ -114,6 +117,7 @@ def test_emotion_from_almood() -> None:
 def test_sound_activity_holds_the_silence() -> None:
     answer = [(0.1, SpeechStarted()), (0.4, SpeechEnded(duration=0.3))]
     with running_standin(ScriptedPersonDriver(answer)) as standin:
+
         async def body(env: Env) -> None:
             await env.robot.say("Go on.", question=True)
             await env.wait_event(SpeechEnded)

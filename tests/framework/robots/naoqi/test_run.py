@@ -111,16 +111,32 @@ def _reaped(proc: subprocess.Popen[str]) -> Iterator[subprocess.Popen[str]]:
 
 def _hri_run(*args: str) -> subprocess.Popen[str]:
     env = {**os.environ, "HRI_BACKGROUND_COMPILE": "0"}
-    return subprocess.Popen([*HRI, "run", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            cwd=REPO_ROOT, env=env)
+    return subprocess.Popen(
+        [*HRI, "run", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=REPO_ROOT,
+        env=env,
+    )
 
 
 # --------------------------------------------------------------------------- whole runs
 def test_a_script_across_libqi_the_person_sees_what_the_robot_did(script: Path, tmp_path: Path) -> None:
     log = tmp_path / "run.jsonl"
     with running_standin(SimulatedPersonDriver("talkative", seed=5), speed=40.0) as standin:
-        session = Session(SessionConfig(script=script, seed=5, realtime=True, speed=40.0, decision="random",
-                                        log=log, transcript=False, robot=robot_url(standin)))
+        session = Session(
+            SessionConfig(
+                script=script,
+                seed=5,
+                realtime=True,
+                speed=40.0,
+                decision="random",
+                log=log,
+                transcript=False,
+                robot=robot_url(standin),
+            )
+        )
         result = session.run()
     assert result.ok, (result.error, [t.error for t in result.talks])
     talk = result.talks[0]
@@ -141,8 +157,18 @@ def test_a_script_across_libqi_the_person_sees_what_the_robot_did(script: Path, 
     sources = {e["data"].get("source") for e in events if str(e["topic"]).startswith("perception/")}
     assert sources == {"naoqi"}
     kinds = {e["type"] for e in events}
-    assert {"FaceFound", "GazeSample", "EmotionSample", "SpeechStarted", "SpeechEnded", "SilenceDetected",
-            "RoundEnded", "DecisionMade", "RobotSpeechStarted", "RobotStateChanged"} <= kinds
+    assert {
+        "FaceFound",
+        "GazeSample",
+        "EmotionSample",
+        "SpeechStarted",
+        "SpeechEnded",
+        "SilenceDetected",
+        "RoundEnded",
+        "DecisionMade",
+        "RobotSpeechStarted",
+        "RobotStateChanged",
+    } <= kinds
     causes = [e["data"]["cause"] for e in events if e["type"] == "RobotStateChanged"]
     assert causes[:2] == ["robot_readback", "talk_start"]  # read back from the robot, then the talk's state
     talks = [v for k, v in standin.robot_events if k == "AdaptiveHRI/TalkStarted"]
@@ -150,19 +176,38 @@ def test_a_script_across_libqi_the_person_sees_what_the_robot_did(script: Path, 
 
 
 def talk_strategy(events: list[dict[str, Any]]) -> str:
-    return str(next(e["data"]["state"]["gaze_strategy"] for e in events
-                    if e["type"] == "RobotStateChanged" and e["data"]["cause"] == "talk_start"))
+    return str(
+        next(
+            e["data"]["state"]["gaze_strategy"]
+            for e in events
+            if e["type"] == "RobotStateChanged" and e["data"]["cause"] == "talk_start"
+        )
+    )
 
 
 @pytest.mark.slow
-def test_full_job_interview_with_the_mpc_across_libqi(small_model: Path, tmp_path: Path,
-                                                       capsys: pytest.CaptureFixture[str]) -> None:
+def test_full_job_interview_with_the_mpc_across_libqi(
+    small_model: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     """The paper's 12-question interview, the MPC deciding, the stand-in in its own process."""
     log = tmp_path / "interview.jsonl"
     serve = spawn_serve("--speed", "40", "--seed", "0")
     try:
-        rc = main(["run", str(INTERVIEW), "--robot", serve.url, "--speed", "40", "--model", str(small_model),
-                   "--log", str(log), "--quiet"])
+        rc = main(
+            [
+                "run",
+                str(INTERVIEW),
+                "--robot",
+                serve.url,
+                "--speed",
+                "40",
+                "--model",
+                str(small_model),
+                "--log",
+                str(log),
+                "--quiet",
+            ]
+        )
     finally:
         code, out, err = serve.stop()
     captured = capsys.readouterr()
@@ -192,8 +237,20 @@ def test_robot_lost_mid_interview_ends_the_run_cleanly(script: Path, tmp_path: P
         return record.exists() and record.read_text().count("AdaptiveHRI/QuestionAsked") >= 2
 
     try:
-        with _reaped(_hri_run(str(script), "--robot", serve.url, "--speed", "20", "--decision", "random",
-                              "--log", str(log), "--quiet")) as proc:
+        with _reaped(
+            _hri_run(
+                str(script),
+                "--robot",
+                serve.url,
+                "--speed",
+                "20",
+                "--decision",
+                "random",
+                "--log",
+                str(log),
+                "--quiet",
+            )
+        ) as proc:
             _wait_until(asked_twice, proc, "the second question")  # round 1: the user is answering
             serve.proc.kill()  # the robot dies
             out, err = proc.communicate(timeout=60)
@@ -208,8 +265,13 @@ def test_robot_lost_mid_interview_ends_the_run_cleanly(script: Path, tmp_path: P
     assert n >= 1 and ended == list(range(n))  # at least round 0 was over (usually exactly that)
     where = f"robot lost in talk 0, round {n} ({n} round(s) completed): lost the connection to the robot at "
     assert lines[0].startswith(f"error: {where}"), lines[0]
-    stopped = [m.event for m in messages if isinstance(m.event, LogMessage) and m.event.level == "error"
-               and m.event.message.startswith(f"run stopped: {where}")]
+    stopped = [
+        m.event
+        for m in messages
+        if isinstance(m.event, LogMessage)
+        and m.event.level == "error"
+        and m.event.message.startswith(f"run stopped: {where}")
+    ]
     assert len(stopped) == 1
     assert any(isinstance(m.event, ErrorEvent) and "lost the connection" in m.event.message for m in messages)
     finished = [m.event for m in messages if isinstance(m.event, ActivityFinished)]
@@ -223,8 +285,9 @@ def test_ctrl_c_stops_the_robot_speaking_before_exiting(tmp_path: Path) -> None:
     serve = spawn_serve("--speed", "1", "--record", str(record))
     log = tmp_path / "run.jsonl"
     try:
-        with _reaped(_hri_run(str(script), "--robot", serve.url, "--decision", "random", "--log", str(log),
-                              "--quiet")) as proc:
+        with _reaped(
+            _hri_run(str(script), "--robot", serve.url, "--decision", "random", "--log", str(log), "--quiet")
+        ) as proc:
             # the robot speaks for about 6 minutes (real time): interrupt it
             _wait_until(lambda: record.exists() and '"say"' in record.read_text(), proc, "the robot speaks")
             t0 = time.monotonic()
@@ -239,7 +302,7 @@ def test_ctrl_c_stops_the_robot_speaking_before_exiting(tmp_path: Path) -> None:
     calls = [json.loads(line) for line in record.read_text().splitlines()]
     names = [(c["service"], c["method"]) for c in calls]
     say = names.index(("ALAnimatedSpeech", "say"))
-    assert ("ALTextToSpeech", "stopAll") in names[say + 1:]
+    assert ("ALTextToSpeech", "stopAll") in names[say + 1 :]
     text = log.read_text()
     assert "interrupted: run stopped by the user" in text and text.endswith("\n")
 
@@ -253,16 +316,18 @@ def _hri(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str,
 def test_unreachable_robot_is_one_line_and_fast(script: Path, capsys: pytest.CaptureFixture[str]) -> None:
     port = free_port()
     t0 = time.monotonic()
-    rc, out, err = _hri(["run", str(script), "--robot", f"naoqi+tcp://127.0.0.1:{port}", "--decision",
-                         "random"], capsys)
+    rc, out, err = _hri(
+        ["run", str(script), "--robot", f"naoqi+tcp://127.0.0.1:{port}", "--decision", "random"], capsys
+    )
     assert rc == 3 and time.monotonic() - t0 < 30.0
     assert len(_lines(err)) == 1, err
     assert err.startswith(f"error: cannot reach the robot at 127.0.0.1:{port} over tcp (")
     assert "refused" in err
 
 
-def test_the_password_is_never_printed(script: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str],
-                                       monkeypatch: pytest.MonkeyPatch) -> None:
+def test_the_password_is_never_printed(
+    script: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
     port = free_port()
     pw = tmp_path / "pw"
     pw.write_text(SECRET + "\n")
@@ -277,8 +342,9 @@ def test_the_password_is_never_printed(script: Path, tmp_path: Path, capsys: pyt
         assert rc == 3 and len(_lines(err)) == 1 and "127.0.0.1" in err, err
         assert SECRET not in out + err and "Zq8" not in out + err
     monkeypatch.setenv("HRI_ROBOT_PASSWORD", SECRET)  # in the environment
-    rc, out, err = _hri(["run", str(script), "--decision", "random", "--robot", f"naoqi://127.0.0.1:{port}"],
-                        capsys)
+    rc, out, err = _hri(
+        ["run", str(script), "--decision", "random", "--robot", f"naoqi://127.0.0.1:{port}"], capsys
+    )
     assert rc == 3 and SECRET not in out + err
 
 
@@ -296,8 +362,10 @@ def test_a_robot_without_a_service_is_named(script: Path, capsys: pytest.Capture
 def test_tls_to_a_plain_robot_says_what_to_use(script: Path, capsys: pytest.CaptureFixture[str]) -> None:
     with running_standin() as standin:
         port = standin.url.rsplit(":", 1)[1]
-        rc, out, err = _hri(["run", str(script), "--decision", "random", "--robot",
-                             f"naoqi://nao:{SECRET}@127.0.0.1:{port}"], capsys)
+        rc, out, err = _hri(
+            ["run", str(script), "--decision", "random", "--robot", f"naoqi://nao:{SECRET}@127.0.0.1:{port}"],
+            capsys,
+        )
     assert rc == 3 and len(_lines(err)) == 1 and "naoqi+tcp://HOST:9559" in err and SECRET not in err
 
 
@@ -315,7 +383,8 @@ def test_serve_refuses_what_it_cannot_serve(capsys: pytest.CaptureFixture[str]) 
     rc, out, err = _hri(["robot", "serve", "--listen", "tcps://127.0.0.1:0"], capsys)
     assert (rc, out) == (2, "") and _lines(err) == [
         "error: --listen 'tcps://127.0.0.1:0': expected tcp://HOST:PORT (a stand-in cannot serve tcps: "
-        "libqi-python cannot set a certificate)"]
+        "libqi-python cannot set a certificate)"
+    ]
     with running_standin() as taken:
         port = taken.url.rsplit(":", 1)[1]
         rc, out, err = _hri(["robot", "serve", "--listen", f"tcp://127.0.0.1:{port}"], capsys)

@@ -67,24 +67,27 @@ def test_no_password_anywhere_is_a_clear_error() -> None:
     assert "--" not in str(e.value)  # a library message names no CLI flag; the CLI adds it
 
 
-@pytest.mark.parametrize("url", [
-    f"naoqi://nao:{SECRET}@host:99999",
-    f"naoqi://nao:{SECRET}@host:0",
-    f"naoqi://nao:{SECRET}@host:port",
-    f"naoqi://nao:{SECRET}@host:",
-    f"naoqi://nao:{SECRET}",
-    f"naoqi://nao:{SECRET}@",
-    f"naoqi://nao:{SECRET}@ho st",
-    f"naoqi://nao:{SECRET}@host/path",
-    f"naoqi://nao:{SECRET}@[::1",
-    f"naoqis://nao:{SECRET}@host",
-    f"{SECRET}://nao:{SECRET}@host",
-    f"naoqi+tcp://nao:{SECRET}@host",
-    f"naoqi://n@o:{SECRET}@host:99",
-    f"naoqi://nao:{SECRET}@host?unknown=1",
-    f"nao:{SECRET}@host",
-    f"naoqi://nao:{SECRET}@host:{SECRET}",
-])
+@pytest.mark.parametrize(
+    "url",
+    [
+        f"naoqi://nao:{SECRET}@host:99999",
+        f"naoqi://nao:{SECRET}@host:0",
+        f"naoqi://nao:{SECRET}@host:port",
+        f"naoqi://nao:{SECRET}@host:",
+        f"naoqi://nao:{SECRET}",
+        f"naoqi://nao:{SECRET}@",
+        f"naoqi://nao:{SECRET}@ho st",
+        f"naoqi://nao:{SECRET}@host/path",
+        f"naoqi://nao:{SECRET}@[::1",
+        f"naoqis://nao:{SECRET}@host",
+        f"{SECRET}://nao:{SECRET}@host",
+        f"naoqi+tcp://nao:{SECRET}@host",
+        f"naoqi://n@o:{SECRET}@host:99",
+        f"naoqi://nao:{SECRET}@host?unknown=1",
+        f"nao:{SECRET}@host",
+        f"naoqi://nao:{SECRET}@host:{SECRET}",
+    ],
+)
 def test_malformed_urls_never_show_the_password(url: str) -> None:
     with pytest.raises(RobotUrlError) as e:
         parse_robot_url(url, environ={})

@@ -48,13 +48,22 @@ def history(page: Any) -> int:
 
 
 def test_an_operator_takes_over_a_live_interview_from_the_page(
-        chromium: Any, tmp_path: Path, scoring: str) -> None:
+    chromium: Any, tmp_path: Path, scoring: str
+) -> None:
     from playwright.sync_api import expect
 
     log = tmp_path / "run.jsonl"
     console = ConsoleConfig(port=0, confirm_deadline_s=120, wait_for_viewer=True)
-    cfg = SessionConfig(script=INTERVIEW, seed=0, decision=scoring, realtime=True, speed=SPEED,
-                        transcript=False, log=log, operator_console=console)
+    cfg = SessionConfig(
+        script=INTERVIEW,
+        seed=0,
+        decision=scoring,
+        realtime=True,
+        speed=SPEED,
+        transcript=False,
+        log=log,
+        operator_console=console,
+    )
     with SessionThread(cfg) as run:
         page = open_page(chromium, run.url)  # the first talk starts once the page is open
         expect(page.locator("body")).to_have_attribute("data-conn", "ok")
@@ -73,7 +82,8 @@ def test_an_operator_takes_over_a_live_interview_from_the_page(
         page.click("#action-form button[type=submit]")
         expect(page.locator("#toast")).to_have_class("toast err")
         expect(page.locator("#toast")).to_have_text(
-            "action 'look_at': parameter 'yaw': 5 is greater than the maximum of 2.1")
+            "action 'look_at': parameter 'yaw': 5 is greater than the maximum of 2.1"
+        )
         screenshot(page, "action-error.png", "#panel-controls")
         # switch to confirm: the next proposal waits for the operator, who replaces it
         page.click('#autonomy button[data-level="confirm"]')
@@ -109,7 +119,11 @@ def test_an_operator_takes_over_a_live_interview_from_the_page(
     verdicts = [e for e in events if isinstance(e, OperatorDecision)]
     [replaced] = [v for v in verdicts if v.verdict == "replaced"]
     assert (replaced.proposed, replaced.action, replaced.operator, replaced.autonomy) == (
-        proposed, replacement, "wizard#1", "confirm")
+        proposed,
+        replacement,
+        "wizard#1",
+        "confirm",
+    )
     assert [v.verdict for v in verdicts].count("auto") == 11
     i = next(i for i, e in enumerate(events) if e is replaced)
     made = next(e for e in reversed(events[:i]) if isinstance(e, DecisionMade))
@@ -120,17 +134,24 @@ def test_an_operator_takes_over_a_live_interview_from_the_page(
     commands = [e.command for e in events if isinstance(e, OperatorCommand)]
     assert commands == ["take_control", "autonomy", "say", "autonomy"]
     assert any(isinstance(e, RobotSpeechStarted) and e.text == "You are doing great." for e in events)
-    assert not any(isinstance(e, ActionExecuted) and e.name == "look_at" or isinstance(e, HeadMoved)
-                   and e.yaw == 5 for e in events)
+    assert not any(
+        isinstance(e, ActionExecuted) and e.name == "look_at" or isinstance(e, HeadMoved) and e.yaw == 5
+        for e in events
+    )
 
 
 class Served:
     """``hri console LOG`` in a subprocess; ``url`` is the address it printed."""
 
     def __init__(self, *args: str) -> None:
-        self.proc = subprocess.Popen([sys.executable, "-m", "framework.cli.main", "console", *args],
-                                     cwd=REPO_ROOT, env=dict(os.environ, PYTHONUNBUFFERED="1"),
-                                     stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "framework.cli.main", "console", *args],
+            cwd=REPO_ROOT,
+            env=dict(os.environ, PYTHONUNBUFFERED="1"),
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         assert self.proc.stderr is not None
         banner = self.proc.stderr.readline()  # the first line, or '' if it died
         found = re.search(r"operator console: (http://\S+)", banner)
@@ -150,8 +171,7 @@ class Served:
                 self.proc.kill()
 
 
-def test_off_loopback_the_page_needs_the_token(chromium: Any,
-                                               two_talks: Path) -> None:
+def test_off_loopback_the_page_needs_the_token(chromium: Any, two_talks: Path) -> None:
     from playwright.sync_api import expect
 
     served = Served(str(two_talks), "--bind", "127.0.0.2:0")  # not 127.0.0.1: a token is required

@@ -109,14 +109,17 @@ def test_a_recorded_interview_folds_into_decisions_feedback_rewards_adaptations(
         assert len(entry["rewards"]) == 12 and sum(entry["labels"].values()) == 12
         assert entry["reward_sum"] == pytest.approx(sum(r[1] for r in entry["rewards"]))
     assert [(a["talk"], a["strategy"], a["added"]) for a in s.adaptations] == [
-        (0, "retrain", 12), (1, "retrain", 12)]
+        (0, "retrain", 12),
+        (1, "retrain", 12),
+    ]
     policy = s.snapshot()["policy"]
     assert [p["talk"] for p in policy] == [0, 1] and policy[0]["means"] != policy[1]["means"]
     assert s.session["talks"] == 2
 
 
-def test_the_page_transcript_is_the_terminal_transcript(interview: list[Message],
-                                                        folded: ConsoleState) -> None:
+def test_the_page_transcript_is_the_terminal_transcript(
+    interview: list[Message], folded: ConsoleState
+) -> None:
     buf = io.StringIO()
     Transcript(Console(file=buf, width=400, color_system=None)).render(interview)
     terminal = " ".join(buf.getvalue().split())
@@ -128,8 +131,9 @@ def test_the_page_transcript_is_the_terminal_transcript(interview: list[Message]
     assert {"robot", "user", "decide", "round", "learn"} <= actors
 
 
-def test_every_step_of_the_run_is_found_in_the_script_tree(interview: list[Message],
-                                                           folded: ConsoleState) -> None:
+def test_every_step_of_the_run_is_found_in_the_script_tree(
+    interview: list[Message], folded: ConsoleState
+) -> None:
     tree = script_tree(load_script(INTERVIEW))
     matcher, by_id = StepMatcher(tree), {n["id"]: n for n in nodes(tree)}
     for m in interview:
@@ -155,8 +159,20 @@ def test_perceived_state_live_shares_then_the_rounds_summary() -> None:
     p = dict(s.apply(msg(SpeechEnded(duration=1.5), 3.0))[0][1])
     assert p["gaze"] == {"contact": 0.75, "down": 0.25} and p["emotions"] == {"happy": 1.0}
     assert p["speech_s"] == 1.5 and p["phase"] == "round" and p["user_speaking"] is False
-    s.apply(msg(RoundEnded(talk=0, round=0, observation={"emotions": {"happy": 1.0}, "gaze": {"contact": 0.7},
-                                                          "number_of_question_asked": 1}), 4.0))
+    s.apply(
+        msg(
+            RoundEnded(
+                talk=0,
+                round=0,
+                observation={
+                    "emotions": {"happy": 1.0},
+                    "gaze": {"contact": 0.7},
+                    "number_of_question_asked": 1,
+                },
+            ),
+            4.0,
+        )
+    )
     assert s.perceived["phase"] == "ended" and s.perceived["gaze"] == {"contact": 0.7}
     s.apply(msg(GazeSample(direction="up"), 5.0))  # between rounds: not counted
     assert s.perceived["gaze"] == {"contact": 0.7} and s.perceived["last_gaze"] == "up"
@@ -164,23 +180,51 @@ def test_perceived_state_live_shares_then_the_rounds_summary() -> None:
 
 def test_an_operator_decision_settles_its_decision_and_the_feedback_is_credited() -> None:
     s = ConsoleState()
-    s.apply(msg(DecisionMade(talk=0, round=2, module="mpc", action="faster", candidates=["faster", "louder"],
-                             scores={"faster": 0.9, "louder": -0.5}), 10.0))
-    s.apply(msg(OperatorDecision(talk=0, round=2, proposed="faster", action="louder", verdict="replaced",
-                                 autonomy="confirm", operator="alice#1", waited_s=2.0), 12.0))
+    s.apply(
+        msg(
+            DecisionMade(
+                talk=0,
+                round=2,
+                module="mpc",
+                action="faster",
+                candidates=["faster", "louder"],
+                scores={"faster": 0.9, "louder": -0.5},
+            ),
+            10.0,
+        )
+    )
+    s.apply(
+        msg(
+            OperatorDecision(
+                talk=0,
+                round=2,
+                proposed="faster",
+                action="louder",
+                verdict="replaced",
+                autonomy="confirm",
+                operator="alice#1",
+                waited_s=2.0,
+            ),
+            12.0,
+        )
+    )
     d = s.decisions[-1]
     assert (d["proposed"], d["action"], d["operator"]["verdict"]) == ("faster", "louder", "replaced")
     assert s.talks[0]["overrides"] == 1 and s.talks[0]["operator_decisions"] == 1
     s.apply(msg(FeedbackScored(talk=0, round=2, action="louder", reward=-0.4, label="bad"), 20.0))
     assert d["feedback"] == {"reward": -0.4, "label": "bad", "t": 20.0}
     assert s.talks[0]["rewards"][-1] == [2, -0.4, "bad", "louder", True]
-    assert any(line["text"] == "alice#1 replaced faster with louder after 2.0 s"
-               and line["tone"] == "operator" for line in s.transcript)
+    assert any(
+        line["text"] == "alice#1 replaced faster with louder after 2.0 s" and line["tone"] == "operator"
+        for line in s.transcript
+    )
     s.apply(msg(OperatorCommand(command="say", params={"text": "Hello"}, operator="alice#1"), 21.0))
     s.apply(msg(OperatorCommand(command="pause", operator="alice#1"), 22.0))
     snap = s.snapshot()
     assert snap["operator"]["paused"] is True and [c["command"] for c in snap["operator"]["commands"]] == [
-        "say", "pause"]
+        "say",
+        "pause",
+    ]
     assert snap["transcript"][-2]["text"] == "alice#1: say “Hello”"
 
 
@@ -223,10 +267,18 @@ def test_a_step_used_twice_follows_document_order() -> None:
     def n(i: str, kind: str, line: int, label: str, kids: list[Any] | None = None) -> dict[str, Any]:
         return {"id": i, "kind": kind, "line": line, "label": label, "file": "x", "children": kids or []}
 
-    tree = {"sections": [{"title": "steps", "children": [
-        n("a", "include", 1, "include g.yaml", [n("a1", "say", 3, "say hi")]),
-        n("b", "say", 2, "say between"),
-        n("c", "include", 4, "include g.yaml", [n("c1", "say", 3, "say hi")])]}]}
+    tree = {
+        "sections": [
+            {
+                "title": "steps",
+                "children": [
+                    n("a", "include", 1, "include g.yaml", [n("a1", "say", 3, "say hi")]),
+                    n("b", "say", 2, "say between"),
+                    n("c", "include", 4, "include g.yaml", [n("c1", "say", 3, "say hi")]),
+                ],
+            }
+        ]
+    }
     m = StepMatcher(tree)
     assert m.match("say", 3, "say hi") == ("a1", ["a"]) and m.match("say", 2, "say between")[0] == "b"
     assert m.match("say", 3, "say hi") == ("c1", ["c"])
@@ -236,12 +288,21 @@ def test_a_step_used_twice_follows_document_order() -> None:
 
 
 # ---------------------------------------------------------------------------- commands
-CATALOG = ActionCatalog([
-    ActionSpec("look_at", "", {"type": "object",
-                               "properties": {"yaw": {"type": "number", "minimum": -2.1, "maximum": 2.1}},
-                               "required": ["yaw"], "additionalProperties": False}),
-    ActionSpec("louder", "", adaptive=True),
-])
+CATALOG = ActionCatalog(
+    [
+        ActionSpec(
+            "look_at",
+            "",
+            {
+                "type": "object",
+                "properties": {"yaw": {"type": "number", "minimum": -2.1, "maximum": 2.1}},
+                "required": ["yaw"],
+                "additionalProperties": False,
+            },
+        ),
+        ActionSpec("louder", "", adaptive=True),
+    ]
+)
 
 
 def parse(**m: Any) -> Any:
@@ -260,26 +321,35 @@ def test_valid_commands_become_typed_values() -> None:
     assert err.value.msg_id == 41  # the page can tell which control sent it
 
 
-@pytest.mark.parametrize(("raw", "expected"), [
-    ("not json", "not a JSON message"),
-    ("[1, 2]", "must be a JSON object"),
-    ('{"cmd": "sya"}', "unknown command 'sya' (known: take_control, "),
-    ('{"cmd": "say", "text": "a\\u0007b"}', "control characters"),
-    ('{"cmd": "say", "text": "' + "x" * 501 + '"}', "too long (501 characters, at most 500)"),
-    ('{"cmd": "autonomy", "level": "AUTO"}', "autonomy level must be one of auto, confirm, manual"),
-    ('{"cmd": "autonomy", "level": "confirm", "deadline_s": 0}', "between 1 and 600"),
-    ('{"cmd": "action", "name": "wave"}', "unknown action 'wave' (registered: look_at, louder;"),
-    ('{"cmd": "action", "name": "look_att", "params": {"yaw": 0}}', "did you mean 'look_at'?"),
-    ('{"cmd": "action", "name": "look_at", "params": {"yaw": "left"}}',
-     "action 'look_at': parameter 'yaw': 'left' is not of type 'number'"),
-    ('{"cmd": "action", "name": "look_at", "params": {"yaw": 0, "roll": 1}}',
-     "action 'look_at': unknown parameter 'roll' (allowed: yaw)"),
-    ('{"cmd": "action", "name": "look_at", "params": {}}',
-     "action 'look_at': missing required parameter 'yaw'"),
-    ('{"cmd": "action", "name": "look_at", "params": [1]}', "'params' must be an object"),
-    ('{"cmd": "stop", "confirm": "yes"}', 'needs "confirm": true'),
-    ('{"cmd": "pause", "now": true}', "pause: unknown field(s) now (allowed: none)"),
-])
+@pytest.mark.parametrize(
+    ("raw", "expected"),
+    [
+        ("not json", "not a JSON message"),
+        ("[1, 2]", "must be a JSON object"),
+        ('{"cmd": "sya"}', "unknown command 'sya' (known: take_control, "),
+        ('{"cmd": "say", "text": "a\\u0007b"}', "control characters"),
+        ('{"cmd": "say", "text": "' + "x" * 501 + '"}', "too long (501 characters, at most 500)"),
+        ('{"cmd": "autonomy", "level": "AUTO"}', "autonomy level must be one of auto, confirm, manual"),
+        ('{"cmd": "autonomy", "level": "confirm", "deadline_s": 0}', "between 1 and 600"),
+        ('{"cmd": "action", "name": "wave"}', "unknown action 'wave' (registered: look_at, louder;"),
+        ('{"cmd": "action", "name": "look_att", "params": {"yaw": 0}}', "did you mean 'look_at'?"),
+        (
+            '{"cmd": "action", "name": "look_at", "params": {"yaw": "left"}}',
+            "action 'look_at': parameter 'yaw': 'left' is not of type 'number'",
+        ),
+        (
+            '{"cmd": "action", "name": "look_at", "params": {"yaw": 0, "roll": 1}}',
+            "action 'look_at': unknown parameter 'roll' (allowed: yaw)",
+        ),
+        (
+            '{"cmd": "action", "name": "look_at", "params": {}}',
+            "action 'look_at': missing required parameter 'yaw'",
+        ),
+        ('{"cmd": "action", "name": "look_at", "params": [1]}', "'params' must be an object"),
+        ('{"cmd": "stop", "confirm": "yes"}', 'needs "confirm": true'),
+        ('{"cmd": "pause", "now": true}', "pause: unknown field(s) now (allowed: none)"),
+    ],
+)
 def test_invalid_commands_are_refused_with_a_clear_message(raw: str, expected: str) -> None:
     with pytest.raises(CommandError) as err:
         parse_command(raw, CATALOG)
@@ -336,10 +406,27 @@ def test_console_addresses() -> None:
 
 # ---------------------------------------------------------------------------- runs and the CLI
 def test_hri_run_console_records_every_verdict_and_the_clock_is_the_wall_clock(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     log = tmp_path / "run.jsonl"
-    assert main(["run", str(INTERVIEW), "--console", "127.0.0.1:0", "--speed", "400", "--decision", "random",
-                 "-q", "--log", str(log)]) == 0
+    assert (
+        main(
+            [
+                "run",
+                str(INTERVIEW),
+                "--console",
+                "127.0.0.1:0",
+                "--speed",
+                "400",
+                "--decision",
+                "random",
+                "-q",
+                "--log",
+                str(log),
+            ]
+        )
+        == 0
+    )
     err = capsys.readouterr().err
     assert err.startswith("operator console: http://127.0.0.1:") and "token" not in err
     messages = read_log(log)
@@ -351,8 +438,17 @@ def test_hri_run_console_records_every_verdict_and_the_clock_is_the_wall_clock(
 
 def test_the_operator_stops_the_talk_cleanly_and_the_run_ends_there(tmp_path: Path) -> None:
     log = tmp_path / "stopped.jsonl"
-    cfg = SessionConfig(script=INTERVIEW, seed=1, decision="random", talks=2, realtime=True, speed=50.0,
-                        transcript=False, log=log, operator_console=ConsoleConfig(port=0))
+    cfg = SessionConfig(
+        script=INTERVIEW,
+        seed=1,
+        decision="random",
+        talks=2,
+        realtime=True,
+        speed=50.0,
+        transcript=False,
+        log=log,
+        operator_console=ConsoleConfig(port=0),
+    )
 
     async def operator(url: str) -> None:
         c = await WsClient.open(url)
@@ -374,8 +470,14 @@ def test_the_operator_stops_the_talk_cleanly_and_the_run_ends_there(tmp_path: Pa
 
 def test_a_watch_only_console_on_the_virtual_clock_keeps_same_seed_logs_alike(tmp_path: Path) -> None:
     def once(name: str) -> bytes:
-        cfg = SessionConfig(script=INTERVIEW, seed=4, decision="random", transcript=False,
-                            log=tmp_path / name, operator_console=ConsoleConfig(port=0))
+        cfg = SessionConfig(
+            script=INTERVIEW,
+            seed=4,
+            decision="random",
+            transcript=False,
+            log=tmp_path / name,
+            operator_console=ConsoleConfig(port=0),
+        )
         assert run_session(cfg).ok
         return (tmp_path / name).read_bytes()
 
@@ -383,16 +485,19 @@ def test_a_watch_only_console_on_the_virtual_clock_keeps_same_seed_logs_alike(tm
     assert first == once("b.jsonl") and first.count(b'"type":"OperatorDecision"') == 12
 
 
-def test_console_errors_on_the_command_line(tmp_path: Path, capsys: pytest.CaptureFixture[str],
-                                            monkeypatch: pytest.MonkeyPatch) -> None:
+def test_console_errors_on_the_command_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
     assert main(["run", str(INTERVIEW), "--console", "robot:http", "-q"]) == 2
     assert "error: --console: console address 'robot:http': expected a port number" in capsys.readouterr().err
     import framework.runtime.console.config as config
 
     monkeypatch.setattr(config, "WEB_STACK", ("starlette", "no_such_web_package"))
     assert main(["run", str(INTERVIEW), "--console", "-q"]) == 2
-    assert ("error: the operator console needs no_such_web_package, which are not installed; install them "
-            "with: pip install 'adaptive-hri[console]'") in capsys.readouterr().err
+    assert (
+        "error: the operator console needs no_such_web_package, which are not installed; install them "
+        "with: pip install 'adaptive-hri[console]'"
+    ) in capsys.readouterr().err
     monkeypatch.undo()
     broken = tmp_path / "broken.jsonl"
     broken.write_text('{"v": 1, "type": "LogMessage", "data": {}}\nnot json\n')

@@ -26,12 +26,25 @@ from framework.runtime.event_log import read_log
 from framework.runtime.operator import Proposal
 from tests.support.console_kit import WsClient, recorded_run, run
 
-LOOK_AT = ActionSpec("look_at", "turn the head", {
-    "type": "object", "properties": {"yaw": {"type": "number", "minimum": -2.1, "maximum": 2.1}},
-    "required": ["yaw"], "additionalProperties": False})
-PROPOSAL = Proposal(talk=0, round=3, candidates=("louder", "faster", "nothing"), chosen="faster",
-                    scores={"louder": -0.2, "faster": 0.8, "nothing": 0.0},
-                    predicted={"faster": {"good": 0.8, "neutral": 0.15, "bad": 0.05}}, module="mpc")
+LOOK_AT = ActionSpec(
+    "look_at",
+    "turn the head",
+    {
+        "type": "object",
+        "properties": {"yaw": {"type": "number", "minimum": -2.1, "maximum": 2.1}},
+        "required": ["yaw"],
+        "additionalProperties": False,
+    },
+)
+PROPOSAL = Proposal(
+    talk=0,
+    round=3,
+    candidates=("louder", "faster", "nothing"),
+    chosen="faster",
+    scores={"louder": -0.2, "faster": 0.8, "nothing": 0.0},
+    predicted={"faster": {"good": 0.8, "neutral": 0.15, "bad": 0.05}},
+    module="mpc",
+)
 TOKEN = "s3cret-token-0123456789"
 
 
@@ -153,10 +166,15 @@ def test_one_browser_controls_the_others_watch_and_every_command_is_recorded() -
             await a.until_control(lambda ctl: ctl["controller"] is None and ctl["clients"] == 1)
             await a.close()
             await bus.stop()
-        assert commands(seen) == [("take_control", "alice#1"), ("take_control", "bob#2"),
-                                  ("autonomy", "bob#2"), ("release_control", "bob#2")]
-        autonomy = next(m.event for m in seen if isinstance(m.event, OperatorCommand)
-                        and m.event.command == "autonomy")
+        assert commands(seen) == [
+            ("take_control", "alice#1"),
+            ("take_control", "bob#2"),
+            ("autonomy", "bob#2"),
+            ("release_control", "bob#2"),
+        ]
+        autonomy = next(
+            m.event for m in seen if isinstance(m.event, OperatorCommand) and m.event.command == "autonomy"
+        )
         assert autonomy.params == {"level": "confirm", "deadline_s": 5.0}
 
     run(body())
@@ -176,7 +194,7 @@ def test_invalid_commands_never_reach_the_planner() -> None:
                 ({"cmd": "action", "name": "look_at", "params": {"yaw": 5}}, "parameter 'yaw': 5 is greater"),
                 ({"cmd": "action", "name": "look_at", "params": {}}, "missing required parameter 'yaw'"),
                 ({"cmd": "say", "text": "   "}, "must not be empty"),
-                ({"cmd": "stop"}, "needs \"confirm\": true"),
+                ({"cmd": "stop"}, 'needs "confirm": true'),
                 ({"cmd": "say", "text": "x", "volume": 3}, "unknown field(s) volume"),
             ]
             for cmd, expected in cases:
@@ -190,13 +208,20 @@ def test_invalid_commands_never_reach_the_planner() -> None:
             assert (await c.command(cmd="stop", confirm=True))["type"] == "ack"
             got = [await console.intervention() for _ in range(3)]
             assert [(iv.command, iv.action, dict(iv.params), iv.text) for iv in got] == [
-                ("action", "look_at", {"yaw": 0.5}, ""), ("say", "", {}, "Let us take a break."),
-                ("stop", "", {}, "")]
+                ("action", "look_at", {"yaw": 0.5}, ""),
+                ("say", "", {}, "Let us take a break."),
+                ("stop", "", {}, ""),
+            ]
             assert console.stopped_by == "alice#1"
             await c.close()
             await bus.stop()
-        assert [cmd for cmd, _ in commands(seen)] == ["take_control", "action", "say", "stop",
-                                                      "release_control"]
+        assert [cmd for cmd, _ in commands(seen)] == [
+            "take_control",
+            "action",
+            "say",
+            "stop",
+            "release_control",
+        ]
 
     run(body())
 
@@ -260,9 +285,11 @@ def test_a_browser_that_never_reads_does_not_slow_the_run() -> None:
         async with ConsoleServer(config(client_queue=64)) as console:
             sock = socket.create_connection(("127.0.0.1", console.port))
             sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
-            sock.sendall(b"GET /ws HTTP/1.1\r\nHost: 127.0.0.1:%d\r\nUpgrade: websocket\r\n"
-                         b"Connection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n"
-                         b"Sec-WebSocket-Version: 13\r\n\r\n" % console.port)
+            sock.sendall(
+                b"GET /ws HTTP/1.1\r\nHost: 127.0.0.1:%d\r\nUpgrade: websocket\r\n"
+                b"Connection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n"
+                b"Sec-WebSocket-Version: 13\r\n\r\n" % console.port
+            )
             head = await asyncio.get_running_loop().run_in_executor(None, sock.recv, 12)
             assert head.startswith(b"HTTP/1.1 101")
             text = "x" * 500
@@ -342,8 +369,10 @@ def test_replay_seek_and_the_state_at_a_time(interview: list[Message]) -> None:
 
 def test_the_page_its_files_and_headers() -> None:
     async def body() -> None:
-        async with ConsoleServer(config()) as console, \
-                httpx.AsyncClient(base_url=console.url, trust_env=False) as http:
+        async with (
+            ConsoleServer(config()) as console,
+            httpx.AsyncClient(base_url=console.url, trust_env=False) as http,
+        ):
             page = await http.get("/")
             assert page.status_code == 200 and "operator console" in page.text
             assert "default-src 'self'" in page.headers["content-security-policy"]
@@ -418,10 +447,14 @@ def test_off_loopback_every_request_and_websocket_needs_the_token() -> None:
             with pytest.raises(Exception):  # noqa: B017 - refused at the handshake (HTTP 401)
                 await WsClient.open(url)
             with pytest.raises(Exception):  # noqa: B017 - another site's page (cross-site WebSocket)
-                await WsClient.open(url, additional_headers={"authorization": f"Bearer {TOKEN}"},
-                                    origin="http://evil.example")
-            ok = await WsClient.open(url, additional_headers={"authorization": f"Bearer {TOKEN}"},
-                                     origin=f"http://127.0.0.2:{console.port}")
+                await WsClient.open(
+                    url, additional_headers={"authorization": f"Bearer {TOKEN}"}, origin="http://evil.example"
+                )
+            ok = await WsClient.open(
+                url,
+                additional_headers={"authorization": f"Bearer {TOKEN}"},
+                origin=f"http://127.0.0.2:{console.port}",
+            )
             assert (await ok.next())["type"] == "hello"
             await ok.close()
         async with ConsoleServer(config()) as local:  # loopback: no token, but still no foreign pages
