@@ -561,6 +561,15 @@ class LevelModel:
                 f"{source}: level model has shape {coef.shape}, expected "
                 f"{(_n_level_features(), len(SHARE_COLS))}"
             )
+        for name, values in (("coefficients", coef), ("residual covariances", model.resid_cov_)):
+            if not np.all(np.isfinite(values)):
+                raise ModelFileError(f"{source}: level model has {name} that are not finite")
+        if not np.all(np.isfinite(model.leverage_)) or np.any(model.leverage_ < 0):
+            raise ModelFileError(f"{source}: level model has leverages that are not finite and >= 0")
+        cov = model.resid_cov_
+        scale = max(1.0, float(np.abs(cov).max()))
+        if not np.allclose(cov, cov.T, atol=1e-9 * scale) or np.linalg.eigvalsh(cov).min() < -1e-9 * scale:
+            raise ModelFileError(f"{source}: level model's residual covariance is not a covariance matrix")
         model.coef_ = coef
         model.r2_ = d.get("r2")
         return model

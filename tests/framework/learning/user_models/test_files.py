@@ -372,3 +372,18 @@ def test_decision_service_loads_a_pickle_only_when_trusted(tmp_path: Path) -> No
     with pytest.raises(ModelFileError, match="pickled model file"):
         asyncio.run(start(False))
     assert asyncio.run(start(True)).name == "dt"
+
+
+def test_level_model_in_metadata_must_be_finite(tmp_path: Path) -> None:
+    """A model file whose level data is not finite is refused when the MPC loads it, not planned with
+    (it used to plan ``nothing`` with value NaN every round)."""
+    from framework.decision.mpc import MPCDecision
+    from framework.learning.transition_model import LevelModel
+    from tests.support.model_data import small_dataset
+
+    level = LevelModel().fit(small_dataset(20)).to_dict()
+    level["coef"] = [float("nan")] * len(level["coef"])
+    path = save_model(_fitted("dt"), tmp_path / "nanlevel.hrimodel", {"level": level})
+    mpc = MPCDecision(model=path, horizon=2)
+    with pytest.raises(ModelFileError, match="nanlevel.hrimodel: level model has coefficients that are not"):
+        mpc.prepare()
