@@ -10,6 +10,7 @@ import pytest
 
 from framework.cli.main import main
 from framework.learning.dataset import write_dataset
+from framework.learning.transition_model import LevelModel
 from framework.learning.user_models import load_model
 from tests.support.model_data import small_dataset
 
@@ -52,6 +53,9 @@ def test_train_prints_metrics_and_writes_the_model(
     assert abs(meta["test_rows"] / 1800 - 0.25) < 0.05
     assert meta["metrics"]["confusion"] and 0 <= meta["metrics"]["macro_f1"] <= 1
     assert meta["transition"]["coef"]  # the MPC can plan with horizons > 1 from this file
+    # ... and with the levels objective, without refitting on the dataset
+    assert meta["level"]["kind"] == "level-ridge"
+    assert LevelModel.from_dict(meta["level"], str(out)).coef_ is not None
     assert loaded.header["params"]["n_estimators"] == 20
 
 
