@@ -44,11 +44,13 @@ COMMAND_MODULES: tuple[str, ...] = (
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse that exits 2 with one clear line (no usage dump on stdout)."""
+    """argparse whose usage errors are one line on stderr and exit 2: ``error: MESSAGE (see PROG
+    --help)``, no usage block. Sub-command parsers are of this class too (``add_subparsers``
+    makes its parsers of the parent's class)."""
 
     def error(self, message: str) -> None:  # type: ignore[override]
-        self.print_usage(sys.stderr)
-        print(f"{self.prog}: error: {message}", file=sys.stderr)
+        line = " ".join(message.split())
+        print(f"error: {line} (see {self.prog} --help)", file=sys.stderr)
         raise SystemExit(2)
 
 

@@ -192,3 +192,42 @@ def test_readme_says_how_to_get_hri_on_the_path_before_using_it_bare() -> None:
     )
     bare = [i for i, line in enumerate(lines) if line.startswith("hri ")]
     assert bare and min(bare) > activate  # every bare 'hri' comes after the activation
+
+
+@pytest.mark.parametrize(
+    ("argv", "line"),
+    [
+        (
+            ["run", "x.yaml", "--horizon", "abc"],
+            "error: argument --horizon: invalid int value: 'abc' (see hri run --help)",
+        ),
+        (["run"], "error: the following arguments are required: SCRIPT (see hri run --help)"),
+        (["--nope"], "error: unrecognized arguments: --nope (see hri --help)"),
+        (["train", "--data"], "error: argument --data: expected one argument (see hri train --help)"),
+        (
+            ["serve", "decision", "--broker"],
+            "error: argument --broker: expected one argument (see hri serve decision --help)",
+        ),
+        (
+            ["experiment", "horizon", "--out", "o", "--seed", "x"],
+            "error: argument --seed: invalid int value: 'x' (see hri experiment horizon --help)",
+        ),
+    ],
+    ids=["run-type", "run-missing", "top-unknown", "train", "serve-decision", "experiment"],
+)
+def test_usage_errors_are_one_line(argv: list[str], line: str, capsys: pytest.CaptureFixture[str]) -> None:
+    from framework.cli.main import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    out, err = capsys.readouterr()
+    assert exc.value.code == 2
+    assert out == "" and err == line + "\n"
+
+
+def test_every_command_parser_gives_one_line_errors() -> None:
+    from framework.cli.main import _Parser, build_parser
+
+    parsers = _parsers(build_parser())
+    assert len(parsers) > 15
+    assert all(type(p) is _Parser for p in parsers), [p.prog for p in parsers if type(p) is not _Parser]
