@@ -30,7 +30,11 @@ Verdicts (beyond the paper, so they are the project's claims, not the paper's):
 * ``horizon.superior``: on the look-ahead personas (non-additive comfort or a dislike of
   changes), the level objective at every H>1 earns more than the paper's H=1: the CI lies
   above 0. Where it does not, the reason names the persona, the horizon and what the talks
-  show (e.g. ending at the optimum less often).
+  show (e.g. ending at the optimum less often). This compares objective *and* horizon at once;
+* ``horizon.horizon_gain``: on the look-ahead personas, the level objective at every H>1 earns
+  more than the *same objective at H=1* (the CI of that paired difference above 0), so what the
+  objective (its levels, its terminal value for the rounds left) gains already at H=1 is not
+  credited to the horizon. Holds if it does on every look-ahead persona, partly if on some.
 """
 
 from __future__ import annotations
@@ -519,7 +523,44 @@ def findings(summary: dict[str, PersonaSummary], p: Protocol) -> list[str]:
                     f"{_ci(lev['vs_paper'])} ({lev['at_optimum']:.0%}, {lev['moves_away']:.2f}, "
                     f"{lev['undo_pairs']:.2f}); level objective H={h} minus its own H=1: {_ci(lev['vs_h1'])}"
                 )
+        if s["kind"] == "look-ahead":
+            out.append(_horizon_gain_finding(persona, s))
     return out
+
+
+def _levels_above_h1(s: PersonaSummary) -> list[tuple[str, SettingRow]]:
+    """The level objective's H>1 rows of a persona that were compared with its own H=1."""
+    return [
+        (name, row)
+        for name, row in s["settings"].items()
+        if row["objective"] == "levels" and row["horizon"] > 1 and "vs_h1" in row
+    ]
+
+
+def _objective_gain(s: PersonaSummary) -> str:
+    """The level objective's H=1 minus the paper's H=1: what the objective gains at no horizon."""
+    h1 = s["settings"].get(setting_name("levels", 1))
+    return _ci(h1["vs_paper"]) if h1 is not None and "vs_paper" in h1 else "-"
+
+
+def _horizon_pays(rows: list[tuple[str, SettingRow]]) -> bool:
+    return bool(rows) and all(row["vs_h1"]["ci"]["low"] > 0 for _, row in rows)
+
+
+def _horizon_gain_finding(persona: str, s: PersonaSummary) -> str:
+    """What the horizon itself adds on a look-ahead persona, apart from what the objective adds at H=1."""
+    rows = _levels_above_h1(s)
+    gains = "; ".join(f"{name} minus levels H=1: {_ci(row['vs_h1'])}" for name, row in rows)
+    verdict = (
+        "the horizon adds to the objective"
+        if _horizon_pays(rows)
+        else "the horizon adds nothing significant: the gain over the paper's H=1 is the objective's "
+        "(levels, terminal value), not the horizon's"
+    )
+    return (
+        f"{persona} (look-ahead): levels H=1 minus the paper's H=1 (the objective alone, no look-ahead): "
+        f"{_objective_gain(s)}; {gains or 'no H>1 rows'}: {verdict}"
+    )
 
 
 def claims(summary: dict[str, PersonaSummary], margin: float = MARGIN) -> list[Claim]:
@@ -537,7 +578,9 @@ def claims(summary: dict[str, PersonaSummary], margin: float = MARGIN) -> list[C
             "look-ahead",
             "horizon.superior",
             "beyond the paper: on personas where looking ahead matters, multi-step MPC "
-            "(level objective, H>1) earns more than the paper's H=1 (95% CI of the difference above 0)",
+            "(level objective, H>1) earns more than the paper's H=1 (label objective, H=1: objective "
+            "and horizon differ together; horizon.horizon_gain separates the horizon) (95% CI of the "
+            "difference above 0)",
             0.0,
         ),
     ):
@@ -593,4 +636,48 @@ def claims(summary: dict[str, PersonaSummary], margin: float = MARGIN) -> list[C
                 reason=reason,
             )
         )
-    return out
+    gain = horizon_gain_claim(summary)
+    return out if gain is None else [*out, gain]
+
+
+def horizon_gain_claim(summary: dict[str, PersonaSummary]) -> Claim | None:
+    """``horizon.horizon_gain``: the level objective at H>1 minus the same objective at H=1, per
+    look-ahead persona (``None`` without look-ahead personas with H>1 rows)."""
+    personas = {p: _levels_above_h1(s) for p, s in summary.items() if s["kind"] == "look-ahead"}
+    personas = {p: rows for p, rows in personas.items() if rows}
+    if not personas:
+        return None
+    pays = {p: _horizon_pays(rows) for p, rows in personas.items()}
+    ours = "; ".join(
+        f"{p} {name} minus levels H=1: {_ci(row['vs_h1'])}"
+        for p, rows in personas.items()
+        for name, row in rows
+    )
+    lacking = [p for p, ok in pays.items() if not ok]
+    if not lacking:
+        reason = f"the horizon adds to the objective on all {len(personas)} look-ahead personas"
+    else:
+        why = [
+            f"{p}: "
+            + ", ".join(f"{name} CI low {row['vs_h1']['ci']['low']:+.3f}" for name, row in personas[p])
+            + f"; levels H=1 minus the paper's H=1 is already {_objective_gain(summary[p])}: that gain is "
+            "the objective's (levels, terminal value for the rounds left), not the horizon's"
+            for p in lacking
+        ]
+        reason = (
+            f"{len(lacking)} of {len(personas)} look-ahead personas gain nothing from the horizon: "
+            + "; ".join(why)
+        )
+    return Claim(
+        id="horizon.horizon_gain",
+        experiment=NAME,
+        paper="beyond the paper: on personas where looking ahead matters, the horizon itself pays: the level "
+        "objective at H>1 earns more than the same objective at H=1 (95% CI of the difference above 0), so a "
+        "gain of the objective or its terminal value is not credited to the horizon",
+        ours=ours,
+        verdict=grade(all(pays.values()), any(pays.values())),
+        criterion="per look-ahead persona, the paired bootstrap 95% CI of (reward per talk, level objective "
+        "at H) minus (level objective at H=1) lies above 0 for every H>1: holds if it does on every "
+        "look-ahead persona, partly if on some, otherwise does not hold",
+        reason=reason,
+    )

@@ -231,3 +231,64 @@ def test_horizon_talk_metrics_count_moves_away_and_undo_pairs() -> None:
     assert ended and away == 2 and undo == 3
     assert horizon.persona_kind("talkative") == "greedy-optimal"
     assert {horizon.persona_kind(p) for p in ("lively", "steady", "contrast")} == {"look-ahead"}
+
+
+def _look_ahead(objective_gain: float, horizon_gains: tuple[float, float]) -> dict[str, Any]:
+    """A look-ahead persona: levels H=1 minus the paper's H=1 is ``objective_gain``; levels H=2 and
+    H=3 minus levels H=1 are ``horizon_gains`` (their CI low 0.05 below the mean)."""
+
+    def cmp(diff: float) -> dict[str, Any]:
+        return {"mean_diff": diff, "ci": {"low": diff - 0.05, "high": diff + 0.05}, "p": 0.01, "p_holm": 0.02}
+
+    settings: dict[str, Any] = {"levels H=1": {**_row("levels", 1, objective_gain, objective_gain - 0.05)}}
+    del settings["levels H=1"]["vs_h1"]
+    for h, gain in zip((2, 3), horizon_gains, strict=True):
+        settings[f"levels H={h}"] = {
+            **_row("levels", h, objective_gain + gain, objective_gain + gain - 0.05),
+            "vs_h1": cmp(gain),
+        }
+    return {"kind": "look-ahead", "settings": settings}
+
+
+@pytest.mark.parametrize(
+    ("gains", "expected"),
+    [
+        ({"lively": (1.3, 1.3), "steady": (0.5, 0.4)}, HOLDS),
+        # steady: the level objective gets the whole gain at H=1 already (as in the 300-person run)
+        ({"lively": (1.3, 1.3), "steady": (0.0, 0.0)}, PARTLY),
+        ({"lively": (1.3, 0.02), "steady": (0.0, 0.0)}, FAILS),
+    ],
+)
+def test_horizon_gain_compares_with_the_same_objective_at_h1(
+    gains: dict[str, tuple[float, float]], expected: str
+) -> None:
+    from framework.experiments import horizon
+    from framework.experiments.common import QUICK
+
+    summary: Any = {
+        "talkative": _horizon_personas(0.0, 0.5)["talkative"],
+        **{p: _look_ahead(7.8 if p == "steady" else 0.2, g) for p, g in gains.items()},
+    }
+    claims = {c.id: c for c in horizon.claims(summary)}
+    # the superiority verdict is against the paper's H=1 and says so; it stays as it was
+    assert claims["horizon.superior"].verdict == HOLDS
+    assert "label objective, H=1" in claims["horizon.superior"].paper
+    gain = claims["horizon.horizon_gain"]
+    assert gain.verdict == expected
+    assert "same objective at H=1" in gain.paper and "steady levels H=2 minus levels H=1" in gain.ours
+    if expected == PARTLY:
+        assert gain.reason.startswith("1 of 2 look-ahead personas gain nothing from the horizon: steady:")
+        assert (
+            "levels H=1 minus the paper's H=1 is already +7.800" in gain.reason
+            and "lively" not in gain.reason
+        )
+    found = [f for f in horizon.findings(summary, QUICK) if "(look-ahead)" in f]
+    assert [f.split(" ")[0] for f in found] == list(gains)
+    assert ("the horizon adds nothing significant" in found[1]) == (expected != HOLDS)
+
+
+def test_no_horizon_gain_claim_without_look_ahead_personas() -> None:
+    from framework.experiments import horizon
+
+    summary: Any = {"talkative": _horizon_personas(0.0, 0.5)["talkative"]}
+    assert [c.id for c in horizon.claims(summary)] == ["horizon.non_inferior"]
