@@ -12,6 +12,7 @@ watched in a browser, where one operator can pause it, settle decisions and inte
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 from typing import Any
@@ -215,16 +216,23 @@ def run(args: argparse.Namespace) -> int:
     from framework.app.session import Session, SessionConfig
 
     options: dict[str, Any] = parse_key_values(args.decision_option, "--decision-option")
-    if args.model is not None:
-        options["model"] = args.model
-    if args.trust_model:
-        options["trust"] = True
-    if args.horizon is not None:
-        if args.horizon < 1:
-            raise ConfigError(f"--horizon must be at least 1 (got {args.horizon})")
-        options["horizon"] = args.horizon
-    if args.adapt:
-        options["adapt"] = True
+    if args.horizon is not None and args.horizon < 1:
+        raise ConfigError(f"--horizon must be at least 1 (got {args.horizon})")
+    # the flags that are decision options: giving one both ways is an error, not a silent choice
+    for flag, key, value in (
+        ("--model", "model", args.model),
+        ("--trust-model", "trust", True if args.trust_model else None),
+        ("--horizon", "horizon", args.horizon),
+        ("--adapt", "adapt", True if args.adapt else None),
+    ):
+        if value is None:
+            continue
+        if key in options:
+            raise ConfigError(
+                f"{flag} and --decision-option {key}={json.dumps(options[key])} both set the decision "
+                f"module's option {key!r}: give one of them"
+            )
+        options[key] = value
     if robot_scheme(args.robot) is not None and (args.persona is not None or args.individual is not None):
         raise ConfigError(
             "--persona and --individual choose the simulated user; with --robot the person is "

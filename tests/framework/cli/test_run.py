@@ -397,3 +397,23 @@ def test_ctrl_c_stops_cleanly_with_the_log_flushed(tmp_path: Path) -> None:
     assert any("interrupted" in e.message for e in of(messages, LogMessage))
     assert len(of(messages, RoundEnded)) < 13
     assert json.loads(log.read_text(encoding="utf-8").splitlines()[-1])["v"] == 1
+
+
+@pytest.mark.parametrize(
+    ("argv", "flag", "key"),
+    [
+        (["--horizon", "2", "--decision-option", "horizon=3"], "--horizon", "horizon"),
+        (["--horizon", "2", "--decision-option", "horizon=2"], "--horizon", "horizon"),
+        (["--adapt", "--decision-option", "adapt=false"], "--adapt", "adapt"),
+        (["--model", "m.hrimodel", "--decision-option", "model=n.hrimodel"], "--model", "model"),
+        (["--trust-model", "--decision-option", "trust=true"], "--trust-model", "trust"),
+    ],
+)
+def test_a_flag_and_the_same_decision_option_are_an_error(
+    argv: list[str], flag: str, key: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``--horizon 2 --decision-option horizon=3`` ran H=2 without a word: one of them was ignored."""
+    assert main(["run", str(INTERVIEW), *argv, "-q"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: {flag} and --decision-option {key}=") and err.count("\n") == 1
+    assert f"both set the decision module's option {key!r}: give one of them" in err
