@@ -22,11 +22,19 @@ framework event             NAOqi effect (ALMemory)
 ``EmotionSample(e)``        ``PeoplePerception/Person/<id>/ExpressionProperties`` = scores with e
                             best (fear/disgust: a flat, unconfident vector); ALMood's state too
 ``SpeechStarted``           ``SpeechDetected`` 1, ``SoundDetected`` [[0, 1, 0.9, t]]
-``QuestionDetected``        ``WordRecognized`` ["<...> what <...>", 0.8] (a question opener)
-``SpeechEnded(text)``       ``WordRecognized`` [text, 0.8] if text; ``SpeechDetected`` 0,
-                            ``SoundDetected`` [[0, 0, 0.9, t]]
+``QuestionDetected(text)``  nothing yet during an utterance: the question is part of what is heard
+                            (outside one: ``WordRecognized`` [text, 0.8] at once)
+``SpeechEnded(text)``       ``WordRecognized`` [phrase, 0.8], one for the utterance; ``SpeechDetected``
+                            0, ``SoundDetected`` [[0, 0, 0.9, t]]
 ``SilenceDetected``         nothing: the robot infers silence itself
 ==========================  =========================================================================
+
+Speech is recognised as ALSpeechRecognition does it: one ``WordRecognized`` per utterance, at its
+end, holding the phrase heard (``[phrase_1, confidence_1, ...]`` are alternative hypotheses of
+that one recognition, not successive phrases). The phrase is the utterance's text (the simulated
+user's ``SpeechEnded.text`` already ends with the questions asked in it), followed by any question
+of the utterance it does not contain (one without text as the spotted opener ``<...> what <...>``);
+the backend then finds the utterance's questions in it, one ``QuestionDetected`` each.
 """
 
 from __future__ import annotations
@@ -120,6 +128,10 @@ class PersonState:
         self.looking = False
         self.gaze_threshold = gaze_threshold
         self.mood: dict[str, Any] = neutral_mood()
+        #: The person is speaking (between ``SpeechStarted`` and ``SpeechEnded``).
+        self.speaking = False
+        #: The questions asked in the running utterance (recognised with it, at its end).
+        self.questions: list[str] = []
 
 
 def neutral_mood() -> dict[str, Any]:
@@ -171,6 +183,13 @@ def face_scores_for(emotion: str, strength: float = 0.9) -> list[float]:
     return [strength if n == emotion else rest for n in names]
 
 
+def heard_phrase(text: str, questions: Sequence[str]) -> str:
+    """The one phrase recognised for an utterance: its ``text``, then the ``questions`` asked in it
+    that the text does not contain (see the module docs)."""
+    missing = [q for q in questions if q not in text]
+    return " ".join(part for part in (text, *missing) if part)
+
+
 def naoqi_effects(ev: Event, person: PersonState, now_s: float) -> list[MemoryEffect]:
     """The ALMemory effects of framework event ``ev`` (see the module docs); updates ``person``."""
     pid = PERSON_ID
@@ -211,13 +230,21 @@ def naoqi_effects(ev: Event, person: PersonState, now_s: float) -> list[MemoryEf
                 mood["expressions"][key] = [0.9, 1.0]
         person.mood = mood
     elif isinstance(ev, SpeechStarted):
+        person.speaking = True
+        person.questions = []
         out.append(MemoryEffect("raise", "SpeechDetected", 1))
         out.append(MemoryEffect("raise", "SoundDetected", [[0, 1, 0.9, int(now_s * 1e6)]]))
     elif isinstance(ev, QuestionDetected):
-        out.append(MemoryEffect("raise", "WordRecognized", [ev.text or QUESTION_WORDS, 0.8]))
+        if person.speaking:
+            person.questions.append(ev.text or QUESTION_WORDS)
+        else:
+            out.append(MemoryEffect("raise", "WordRecognized", [ev.text or QUESTION_WORDS, 0.8]))
     elif isinstance(ev, SpeechEnded):
-        if ev.text:
-            out.append(MemoryEffect("raise", "WordRecognized", [ev.text, 0.8]))
+        phrase = heard_phrase(ev.text, person.questions)
+        person.speaking = False
+        person.questions = []
+        if phrase:
+            out.append(MemoryEffect("raise", "WordRecognized", [phrase, 0.8]))
         out.append(MemoryEffect("raise", "SpeechDetected", 0))
         out.append(MemoryEffect("raise", "SoundDetected", [[0, 0, 0.9, int(now_s * 1e6)]]))
     return out

@@ -79,6 +79,8 @@ AUX_OPENERS = frozenset(
 )
 _SPOT_RE = re.compile(r"<\.\.\.>")
 _TAG_RE = re.compile(r"\\[a-z]+(?:=[^\\]*)?\\")
+#: One sentence: text up to (and with) its end punctuation.
+_SENTENCE_RE = re.compile(r"[^.!?]+[.!?]*")
 
 
 def volume_value(level: str, min_volume: float, max_volume: float) -> float:
@@ -157,13 +159,17 @@ def best_word(value: Any, min_confidence: float) -> tuple[str, float] | None:
 
 
 def is_question(text: str) -> bool:
-    """A recognised utterance is a question: it ends with '?', or starts with a wh-word, or
-    with an auxiliary followed by a pronoun ("can you", "is it", ...)."""
+    """A recognised sentence is a question: it ends with '?'; or, without end punctuation (a
+    spotted word, an ASR that does not punctuate), it starts with a wh-word or with an auxiliary
+    followed by a pronoun ("can you", "is it", ...). One ending with '.' or '!' is a statement
+    ("What I like is ...")."""
     t = text.strip().lower()
     if not t:
         return False
     if t.endswith("?"):
         return True
+    if t.endswith((".", "!")):
+        return False
     words = re.findall(r"[a-z']+", t)
     if not words:
         return False
@@ -174,6 +180,22 @@ def is_question(text: str) -> bool:
         and len(words) >= 2
         and words[1] in {"you", "i", "it", "we", "they", "he", "she", "there", "this"}
     )
+
+
+def questions_in(phrase: str) -> list[str]:
+    """The questions of one recognised phrase (a ``WordRecognized`` hypothesis), in order.
+
+    One phrase is one recognition, so one utterance: it may hold several spotted words (each
+    between ``<...>`` markers) or, from a recogniser that punctuates, several sentences. Each is
+    judged by :func:`is_question` on its own, so an utterance with two questions gives two.
+    """
+    out: list[str] = []
+    for part in _SPOT_RE.split(_TAG_RE.sub(" ", phrase)):
+        for sentence in _SENTENCE_RE.findall(part):
+            text = " ".join(sentence.split())
+            if is_question(text):
+                out.append(text)
+    return out
 
 
 def parse_face_detected(value: Any) -> list[int]:

@@ -13,8 +13,9 @@ NAOqi                                  framework event (``source`` = ``NaoqiConf
                                        ``EmotionSample(emotion, confidence)`` if confident
 ``SpeechDetected`` 1 / 0               ``SpeechStarted`` / ``SpeechEnded(duration, text)``, the latter
                                        ``asr_grace_s`` after the end (to collect late words)
-``WordRecognized``                     text of the running utterance; ``QuestionDetected(text)``
-                                       when it is a question (:func:`mapping.is_question`)
+``WordRecognized``                     one recognition: the phrase heard in the running utterance
+                                       (its text); ``QuestionDetected(text)`` for each question in
+                                       it (:func:`mapping.questions_in`)
 ``SoundDetected`` start / end          activity: holds / re-arms the silence timer
 no speech for ``silence_s`` after the  ``SilenceDetected(duration=silence_s)`` - the answer is over
 user's speech (answer pending)
@@ -327,10 +328,11 @@ class NaoqiPerception:
         best = mapping.best_word(value, self.config.asr_min_confidence)
         if best is None:
             return
-        text = best[0]
-        self._words.append(text)
-        if mapping.is_question(text):
-            self._publish(QuestionDetected(source=self.config.source, text=text))
+        # one WordRecognized is one recognition (the best of its hypotheses): the phrase heard in
+        # one utterance, whose questions are counted one by one
+        self._words.append(best[0])
+        for question in mapping.questions_in(value[0]):
+            self._publish(QuestionDetected(source=self.config.source, text=question))
 
     def on_sound_detected(self, value: Any) -> None:
         if self.robot_speaking or not isinstance(value, list | tuple):

@@ -83,11 +83,31 @@ def test_mood_mapping() -> None:
         ("thank you", False),
         ("I can do it", False),
         ("ok?", True),
+        ("What I like is teamwork.", False),
         ("", False),
     ],
 )
 def test_question_detection(text: str, question: bool) -> None:
     assert mapping.is_question(mapping.strip_tags(text)) is question
+
+
+@pytest.mark.parametrize(
+    ("phrase", "questions"),
+    [
+        ("<...> what <...>", ["what"]),
+        ("can you repeat", ["can you repeat"]),
+        ("yes", []),
+        (
+            "My colleagues say I am calm. How big is the team? What is next?",
+            ["How big is the team?", "What is next?"],
+        ),
+        ("What motivates me is a job done well.", []),  # a statement, though it opens like a question
+        ("yes <...> why <...>", ["why"]),
+        ("\\vct=110\\ Is it far?", ["Is it far?"]),
+    ],
+)
+def test_questions_in_one_recognised_phrase(phrase: str, questions: list[str]) -> None:
+    assert mapping.questions_in(phrase) == questions
 
 
 def test_word_recognized_parsing() -> None:

@@ -17,7 +17,7 @@ from framework.core.events import (
 )
 from framework.robots.naoqi.config import NaoqiConfig
 from simulator.standin import ScriptedPersonDriver, StandInRobot
-from simulator.standin.person import PERSON_ID
+from simulator.standin.person import PERSON_ID, PersonState, naoqi_effects
 from tests.support.naoqi_standin import Env, running_standin, wait_for_call, with_robot
 
 ANSWER = [
@@ -58,9 +58,9 @@ def test_answer_maps_speech_question_gaze_emotion_and_silence() -> None:
             assert silence.duration == 2.0 and silence.source == "naoqi"
             assert len(env.events(SpeechStarted)) == 1
             q = env.events(QuestionDetected)
-            assert [e.text for e in q] == ["what"]
+            assert [e.text for e in q] == ["what"]  # a question without text: the spotted opener
             ended = env.events(SpeechEnded)
-            assert len(ended) == 1 and ended[0].text == "what yes" and ended[0].duration > 0.2
+            assert len(ended) == 1 and ended[0].text == "yes what" and ended[0].duration > 0.2
             t_start = next(m.time for m in env.messages if isinstance(m.event, SpeechStarted))
             t_sil = next(m.time for m in env.messages if isinstance(m.event, SilenceDetected))
             assert t_sil - (t_start + ended[0].duration) >= 1.9  # 2 clock s of silence after the speech
@@ -73,6 +73,46 @@ def test_answer_maps_speech_question_gaze_emotion_and_silence() -> None:
         # words may arrive after the end of the speech (separate ALMemory signals): on a loaded machine
         # give them 1.5 clock seconds (150 ms of wall time) instead of the default 0.5
         with_robot(standin, body, NaoqiConfig(asr_grace_s=1.5))
+
+
+QUESTION = "How big is the team I would work with?"
+UTTERANCE = f"What I like is a job done well. {QUESTION}"
+
+
+def test_a_question_in_an_utterance_is_one_question_and_the_text_is_the_utterance() -> None:
+    """As in simulation: the question once (not again with the whole utterance), the utterance's
+    text once (the question not repeated in front of it); "What I like is ..." is no question."""
+    answer = [
+        (0.1, SpeechStarted()),
+        (0.4, QuestionDetected(text=QUESTION)),
+        (0.6, SpeechEnded(duration=0.5, text=UTTERANCE)),
+    ]
+    with running_standin(ScriptedPersonDriver(answer)) as standin:
+
+        async def body(env: Env) -> None:
+            await env.robot.say("Do you have any questions?", question=True)
+            await env.wait_event(SilenceDetected)
+            assert [e.text for e in env.events(QuestionDetected)] == [QUESTION]
+            assert [e.text for e in env.events(SpeechEnded)] == [UTTERANCE]
+
+        with_robot(standin, body, NaoqiConfig(asr_grace_s=1.5))
+
+
+def test_the_standin_recognises_an_utterance_once_at_its_end() -> None:
+    """ALSpeechRecognition's ``WordRecognized``: one recognition per utterance, when it ends."""
+    person = PersonState()
+    raised = [
+        (e.key, e.value)
+        for ev in (
+            SpeechStarted(),
+            QuestionDetected(text=QUESTION),
+            QuestionDetected(),  # asked, but not in the text: added to the phrase
+            SpeechEnded(text=UTTERANCE),
+        )
+        for e in naoqi_effects(ev, person, 0.0)
+        if e.key == "WordRecognized"
+    ]
+    assert raised == [("WordRecognized", [f"{UTTERANCE} <...> what <...>", 0.8])]
 
 
 def test_no_silence_before_the_user_spoke() -> None:

@@ -28,8 +28,10 @@ from framework.core.events import (
     ErrorEvent,
     FeedbackScored,
     LogMessage,
+    QuestionDetected,
     RobotSpeechStarted,
     RoundEnded,
+    SpeechEnded,
 )
 from framework.runtime.event_log import read_log
 from simulator.standin import SimulatedPersonDriver
@@ -122,22 +124,40 @@ def _hri_run(*args: str) -> subprocess.Popen[str]:
 
 
 # --------------------------------------------------------------------------- whole runs
+def _run_config(script: Path, log: Path, robot: str = "sim") -> SessionConfig:
+    # words may reach the robot's side after the end of the speech (separate ALMemory signals): on a
+    # loaded machine give them 1.5 clock seconds (37 ms of wall time at speed 40), not 0.5
+    options = {} if robot == "sim" else {"asr_grace_s": 1.5}
+    return SessionConfig(
+        script=script,
+        seed=5,
+        realtime=True,
+        speed=40.0,
+        decision="random",
+        log=log,
+        transcript=False,
+        robot=robot,
+        robot_options=options,
+    )
+
+
+def _speech(log: Path) -> tuple[list[int], list[str], list[str]]:
+    """Per round the questions the MPC sees, then every question's and every utterance's text."""
+    messages = read_log(log)
+    counts = [
+        int(m.event.observation["number_of_question_asked"])
+        for m in messages
+        if isinstance(m.event, RoundEnded)
+    ]
+    questions = [m.event.text for m in messages if isinstance(m.event, QuestionDetected)]
+    said = [m.event.text for m in messages if isinstance(m.event, SpeechEnded)]
+    return counts, questions, said
+
+
 def test_a_script_across_libqi_the_person_sees_what_the_robot_did(script: Path, tmp_path: Path) -> None:
     log = tmp_path / "run.jsonl"
     with running_standin(SimulatedPersonDriver("talkative", seed=5), speed=40.0) as standin:
-        session = Session(
-            SessionConfig(
-                script=script,
-                seed=5,
-                realtime=True,
-                speed=40.0,
-                decision="random",
-                log=log,
-                transcript=False,
-                robot=robot_url(standin),
-            )
-        )
-        result = session.run()
+        result = Session(_run_config(script, log, robot_url(standin))).run()
     assert result.ok, (result.error, [t.error for t in result.talks])
     talk = result.talks[0]
     assert len(talk.rounds) == 4 and not any(r.timed_out for r in talk.rounds)
@@ -173,6 +193,12 @@ def test_a_script_across_libqi_the_person_sees_what_the_robot_did(script: Path, 
     assert causes[:2] == ["robot_readback", "talk_start"]  # read back from the robot, then the talk's state
     talks = [v for k, v in standin.robot_events if k == "AdaptiveHRI/TalkStarted"]
     assert talks == [[0, talk_strategy(events)]]
+    # the same person, seed and decisions in simulation: the same questions and utterances, so the
+    # same number of questions per round for the MPC (each question once, each utterance's text once)
+    simulated = tmp_path / "sim.jsonl"
+    assert Session(_run_config(script, simulated)).run().ok
+    counts, questions, said = _speech(log)
+    assert sum(counts) > 0 and (counts, questions, said) == _speech(simulated)
 
 
 def talk_strategy(events: list[dict[str, Any]]) -> str:
