@@ -14,7 +14,8 @@
   (NAOqi: ``naoqi://``, ``naoqi+tcp://``), its perception from the robot, no judge, and always
   the wall clock. If the robot is lost mid-run (its connection dropped) the talk ends as
   ``cancelled``, a ``LogMessage`` at level ``error`` says in which talk and round, and
-  :attr:`SessionResult.error` holds that one line;
+  :attr:`SessionResult.error` holds that one line; a robot that cannot take a talk's start state
+  (a call hangs or fails) stops the run alike (an ``ErrorEvent``, the line, the talk ``failed``);
 * the **decision module** - ``DECISION_MODULES.get(name)`` called with the subset of
   ``{seed, bus, clock, person, **decision_options}`` its signature accepts;
 * the **subscribers** - the live transcript (unless ``transcript=False``) and the JSON Lines
@@ -53,8 +54,8 @@ from typing import TYPE_CHECKING, Any
 from framework.app.robots import SIMULATED, Cast, make_cast
 from framework.core.bus import EventBus
 from framework.core.clock import Clock, VirtualClock, WallClock
-from framework.core.errors import ConfigError
-from framework.core.events import GAZE_STRATEGIES, LogMessage
+from framework.core.errors import ConfigError, HriError
+from framework.core.events import GAZE_STRATEGIES, ActivityFinished, ErrorEvent, LogMessage
 from framework.core.registry import load_module
 from framework.core.reporter import SILENT, Reporter
 from framework.core.signals import on_stop_signal
@@ -170,7 +171,7 @@ class SessionResult:
     gaze_strategies: list[str] = field(default_factory=list)
     #: The operator who stopped the talk from the console ('' if nobody did).
     stopped_by: str = ""
-    #: Why the run stopped early, in one line (the robot was lost), else None.
+    #: Why the run stopped early, in one line (the robot was lost, or failed at a talk start), else None.
     error: str | None = None
 
     @property
@@ -316,6 +317,8 @@ class Session:
         self.clock: Clock | None = None
         self._talks_task: asyncio.Task[None] | None = None
         self._planner: Any = None
+        #: The talk whose start state the robot is taking (between talks otherwise None).
+        self._talk_starting: int | None = None
         self._robot_stop: asyncio.Task[None] | None = None
         self._bus: EventBus | None = None
         self.cast: Cast | None = None
@@ -419,6 +422,8 @@ class Session:
         if planner is not None:
             done = planner.episode.rounds
             where = f"talk {planner.talk}, round {done} ({done} round(s) completed)"
+        elif self._talk_starting is not None:
+            where = f"at the start of talk {self._talk_starting}"
         else:
             where = f"after talk {len(self.outcomes) - 1}" if self.outcomes else "before the first talk"
         self.error = f"robot lost in {where}: {error}"
@@ -578,7 +583,8 @@ class Session:
             self.gaze_strategies.append(strategy)
             if participant is not None:
                 await participant.start_talk(talk, strategy)
-            await robot.start_talk(talk, strategy)
+            if not await self._start_talk(bus, robot, script, talk, strategy):
+                break
             planner = self._planner = Planner(
                 script,
                 bus=bus,
@@ -606,6 +612,32 @@ class Session:
                 break
             await decision.end_talk(talk)
             advance()
+
+    async def _start_talk(
+        self, bus: EventBus, robot: RobotBackend, script: Any, talk: int, strategy: str
+    ) -> bool:
+        """The robot takes the talk's start state; if it cannot, the run stops as for a lost robot:
+        an ``ErrorEvent``, ``run stopped: ...`` saying where, and the talk ``failed``."""
+        from framework.runtime.planner import TalkResult
+
+        self._talk_starting = talk
+        try:
+            await robot.start_talk(talk, strategy)
+            return True
+        except HriError as exc:
+            message = str(exc)
+        except Exception as exc:  # noqa: BLE001 - a robot bug must end the run cleanly, and logged
+            log.exception("the robot failed at the start of talk %d", talk)
+            message = f"{type(exc).__name__}: {exc}"
+        finally:
+            self._talk_starting = None
+        if self.error is None:  # the robot was not lost meanwhile (that is reported already)
+            self.error = f"robot failed at the start of talk {talk}: {message}"
+            bus.publish_nowait(ErrorEvent(source=robot.name, message=message))
+            bus.publish_nowait(LogMessage(level="error", message=f"run stopped: {self.error}"))
+        bus.publish_nowait(ActivityFinished(name=script.name, talk=talk, status="failed"))
+        self._keep(TalkResult(status="failed", error=message, variables=dict(self.config.variables)))
+        return False
 
 
 def run_session(config: SessionConfig) -> SessionResult:

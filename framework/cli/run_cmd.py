@@ -300,7 +300,7 @@ def run(args: argparse.Namespace) -> int:
     if result.interrupted:
         print(f"interrupted: {line}; log flushed" if result.log else f"interrupted: {line}", file=sys.stderr)
         return EXIT_INTERRUPTED
-    if result.error is not None:  # the robot was lost: one line, the log says where it stopped
+    if result.error is not None:  # the robot was lost or failed: one line, the log says where it stopped
         print(f"error: {result.error} - {line}", file=sys.stderr)
         return 1
     if result.stopped_by:  # the operator ended the talk on purpose: not a failure

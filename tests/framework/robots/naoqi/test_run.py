@@ -304,6 +304,36 @@ def test_robot_lost_mid_interview_ends_the_run_cleanly(script: Path, tmp_path: P
     assert len(finished) == 1 and finished[0].status in ("cancelled", "failed")  # the talk was cut short
 
 
+def test_a_call_that_hangs_at_talk_start_is_logged_and_says_where(
+    script: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Like a lost robot: the log says why and where the run stopped, and the talk is marked failed."""
+    log = tmp_path / "run.jsonl"
+    with running_standin() as standin:
+        standin.stall("ALTextToSpeech", "setVolume")  # the first setVolume is the talk's start state
+        try:
+            rc, out, err = _hri(
+                [
+                    *("run", str(script), "--robot", robot_url(standin), "--decision", "random"),
+                    *("--robot-option", "call_timeout_s=1", "--log", str(log), "--quiet"),
+                ],
+                capsys,
+            )
+        finally:
+            standin.release()
+    where = "robot failed at the start of talk 0: ALTextToSpeech.setVolume did not answer within 1 s"
+    assert rc == 1 and len(_lines(err)) == 1 and err.startswith(f"error: {where} - "), err
+    messages = read_log(log)
+    errors = [m.event for m in messages if isinstance(m.event, ErrorEvent)]
+    assert [e.message for e in errors] == ["ALTextToSpeech.setVolume did not answer within 1 s"]
+    stopped = [
+        m.event.message for m in messages if isinstance(m.event, LogMessage) and m.event.level == "error"
+    ]
+    assert stopped == [f"run stopped: {where}"]
+    finished = [m.event for m in messages if isinstance(m.event, ActivityFinished)]
+    assert [(f.talk, f.status) for f in finished] == [(0, "failed")]
+
+
 def test_ctrl_c_stops_the_robot_speaking_before_exiting(tmp_path: Path) -> None:
     script = tmp_path / "long.yaml"
     script.write_text(LONG_SPEECH)
