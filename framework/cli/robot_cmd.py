@@ -16,6 +16,8 @@ from pathlib import Path
 from typing import Any
 
 from framework.core.errors import ConfigError
+from framework.core.registry import did_you_mean
+from framework.robots.naoqi.config import ALL_SERVICES
 
 LISTEN_EXPECTED = (
     "expected tcp://HOST:PORT (a stand-in cannot serve tcps: libqi-python cannot set a certificate)"
@@ -90,6 +92,18 @@ def check_listen(url: str) -> str:
     return url
 
 
+def check_omit(names: list[str]) -> tuple[str, ...]:
+    """``names`` if each is a service the stand-in hosts, else a one-line :class:`ConfigError`."""
+    for name in names:
+        if name not in ALL_SERVICES:
+            hint = did_you_mean(name, ALL_SERVICES)
+            raise ConfigError(
+                f"--omit {name!r}: the stand-in hosts no such NAOqi service{hint} "
+                f"(it hosts {', '.join(sorted(ALL_SERVICES))})"
+            )
+    return tuple(names)
+
+
 def serve(args: argparse.Namespace) -> int:
     from framework.robots.naoqi.bridge import import_qi
     from framework.robots.naoqi.errors import one_line
@@ -98,9 +112,10 @@ def serve(args: argparse.Namespace) -> int:
     listen = check_listen(args.listen)
     if not args.speed > 0:
         raise ConfigError(f"--speed must be positive (got {args.speed})")
+    omit = check_omit(args.omit)
     import_qi()  # one line where qi is missing, before the simulated user is built
     driver = SimulatedPersonDriver(args.persona, args.individual, args.seed)  # a bad persona fails here
-    robot = StandInRobot(driver, speed=args.speed, record=args.record, omit=tuple(args.omit))
+    robot = StandInRobot(driver, speed=args.speed, record=args.record, omit=omit)
     stopped: list[int] = []  # the handler only appends: no lock that the interrupted code may hold
     previous = {
         sig: signal.signal(sig, lambda signum, _frame: stopped.append(signum))

@@ -33,6 +33,7 @@ from framework.core.events import (
     RoundEnded,
     SpeechEnded,
 )
+from framework.robots.naoqi.config import ALL_SERVICES
 from framework.runtime.event_log import read_log
 from simulator.standin import SimulatedPersonDriver
 from tests.support.mosquitto import free_port
@@ -436,6 +437,11 @@ def test_serve_prints_one_ready_line_and_stops_cleanly_on_sigint() -> None:
 
 
 def test_serve_refuses_what_it_cannot_serve(capsys: pytest.CaptureFixture[str]) -> None:
+    rc, out, err = _hri(["robot", "serve", "--omit", "ALGazeAnalysis", "--omit", "ALGazeAnalyzis"], capsys)
+    assert (rc, out) == (2, "") and _lines(err) == [
+        "error: --omit 'ALGazeAnalyzis': the stand-in hosts no such NAOqi service; did you mean "
+        f"'ALGazeAnalysis'? (it hosts {', '.join(sorted(ALL_SERVICES))})"
+    ]
     rc, out, err = _hri(["robot", "serve", "--listen", "tcps://127.0.0.1:0"], capsys)
     assert (rc, out) == (2, "") and _lines(err) == [
         "error: --listen 'tcps://127.0.0.1:0': expected tcp://HOST:PORT (a stand-in cannot serve tcps: "
