@@ -108,6 +108,7 @@ def make_cast(
         scheme,
         given,
         provided={"url": robot, "password_file": None if password_file is None else str(password_file)},
+        reserved=_PROVIDED,
     )
     if not isinstance(backend, RobotBackend):
         raise ConfigError(

@@ -19,10 +19,6 @@ from framework.core.errors import ConfigError
 from framework.core.registry import did_you_mean
 from framework.robots.naoqi.config import ALL_SERVICES
 
-LISTEN_EXPECTED = (
-    "expected tcp://HOST:PORT (a stand-in cannot serve tcps: libqi-python cannot set a certificate)"
-)
-
 
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser(
@@ -84,11 +80,25 @@ def _need_command(args: argparse.Namespace) -> int:
 
 
 def check_listen(url: str) -> str:
-    """``url`` if it is a ``tcp://HOST:PORT`` endpoint, else a one-line :class:`ConfigError`."""
+    """``url`` if it is a ``tcp://HOST:PORT`` endpoint, else a one-line :class:`ConfigError` saying
+    what is wrong with the URL given."""
     scheme, sep, rest = url.partition("://")
     host, colon, port = rest.rpartition(":")
-    if not sep or scheme != "tcp" or not colon or not host or not port.isdigit() or int(port) > 65535:
-        raise ConfigError(f"--listen {url!r}: {LISTEN_EXPECTED}")
+    problem = ""
+    if not sep or not scheme:
+        problem = "no scheme"
+    elif scheme == "tcps":
+        problem = "a stand-in cannot serve tcps: libqi-python cannot set a certificate"
+    elif scheme != "tcp":
+        problem = f"a stand-in cannot serve {scheme}"
+    elif not colon or not port:
+        problem = "no tcp port"
+    elif not host:
+        problem = "no host"
+    elif not port.isdigit() or int(port) > 65535:
+        problem = f"tcp port {port!r} is not 0-65535"
+    if problem:
+        raise ConfigError(f"--listen {url!r}: expected tcp://HOST:PORT ({problem})")
     return url
 
 

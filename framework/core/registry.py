@@ -17,7 +17,7 @@ import importlib.metadata
 import importlib.util
 import inspect
 import sys
-from collections.abc import Callable, Iterable, Iterator, Mapping
+from collections.abc import Callable, Collection, Iterable, Iterator, Mapping
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any, ClassVar, Generic, TypeVar, cast
@@ -170,20 +170,24 @@ class Registry(Generic[T]):
         options: Mapping[str, Any] | None = None,
         *,
         provided: Mapping[str, Any] | None = None,
+        reserved: Collection[str] = (),
     ) -> Any:
         """Build plug-in ``name``: its :attr:`Plugin.defaults`, then the ``provided`` values the
         framework offers (seed, bus, clock, ...) for the options it declares, then the user's
         ``options``. An option it does not declare, a value of the wrong type or a missing
-        required option is a :class:`ConfigError` in one style for every plug-in kind."""
+        required option is a :class:`ConfigError` in one style for every plug-in kind.
+        ``reserved`` names provided options the user cannot give (they come with something else,
+        e.g. a robot's URL): they are not listed among the options and are refused like unknown ones."""
         factory = cast(Callable[..., Any], self.get(name))
         defaults: Mapping[str, Any] = getattr(factory, "defaults", {})
         options = dict(options or {})
         what = f"{self.kind} {name!r}"
+        givable = sorted(k for k in defaults if k not in reserved)
         for key, value in options.items():
-            if key not in defaults:
-                takes = ", ".join(sorted(defaults)) or "none"
+            if key not in givable:
+                takes = ", ".join(givable) or "none"
                 raise ConfigError(
-                    f"{what} does not take option {key!r}{did_you_mean(key, defaults)} (it takes: {takes})"
+                    f"{what} does not take option {key!r}{did_you_mean(key, givable)} (it takes: {takes})"
                 )
             expected = _type_problem(defaults[key], value)
             if expected:

@@ -83,6 +83,17 @@ def test_bad_options_are_one_line_errors(
     assert str(info.value) == message
 
 
+def test_reserved_options_are_provided_only(registry: Registry[type[Greeter]]) -> None:
+    """A reserved option comes from the run (``provided``), never from the user: not listed, refused."""
+    g = registry.build("greeter", {"target": "x"}, provided={"seed": 7}, reserved=("seed",))
+    assert g.seed == 7
+    with pytest.raises(ConfigError) as info:
+        registry.build("greeter", {"seed": 1, "target": "x"}, provided={"seed": 7}, reserved=("seed",))
+    assert str(info.value) == (
+        "greeter 'greeter' does not take option 'seed' (it takes: greeting, loud, ratio, target, times)"
+    )
+
+
 def test_unknown_name_lists_every_plugin_with_a_suggestion() -> None:
     with pytest.raises(ConfigError) as info:
         DECISION_MODULES.get("mcp")

@@ -91,6 +91,16 @@ def test_bad_robot_options(option: str, expected: str, capsys: pytest.CaptureFix
     assert rc == 2 and expected in line, line
 
 
+def test_the_options_listed_are_those_that_can_be_given(capsys: pytest.CaptureFixture[str]) -> None:
+    rc, line = hri(
+        ["run", SCRIPT, "--robot", "naoqi+tcp://10.0.0.1", "--robot-option", "foo=1", "--decision", "random"],
+        capsys,
+    )
+    assert rc == 2 and "does not take option 'foo' (it takes: animated_speech, " in line, line
+    takes = line.split("(it takes: ", 1)[1].rstrip(")").split(", ")
+    assert "max_volume" in takes and "url" not in takes and "password_file" not in takes  # from the URL
+
+
 def test_options_reach_the_backend() -> None:
     if not bridge.qi_supported_here():
         pytest.skip(f"building a NAOqi robot needs 'qi', which exists for {bridge.QI_PLATFORMS} only")

@@ -447,6 +447,16 @@ def test_serve_refuses_what_it_cannot_serve(capsys: pytest.CaptureFixture[str]) 
         "error: --listen 'tcps://127.0.0.1:0': expected tcp://HOST:PORT (a stand-in cannot serve tcps: "
         "libqi-python cannot set a certificate)"
     ]
+    for listen, problem in [  # each says what is wrong with the URL given, in its scheme
+        ("tcp://127.0.0.1:99999", "tcp port '99999' is not 0-65535"),
+        ("tcp://127.0.0.1", "no tcp port"),
+        ("udp://127.0.0.1:5", "a stand-in cannot serve udp"),
+        ("127.0.0.1:5", "no scheme"),
+    ]:
+        rc, out, err = _hri(["robot", "serve", "--listen", listen], capsys)
+        assert (rc, out) == (2, "") and _lines(err) == [
+            f"error: --listen {listen!r}: expected tcp://HOST:PORT ({problem})"
+        ], err
     with running_standin() as taken:
         port = taken.url.rsplit(":", 1)[1]
         rc, out, err = _hri(["robot", "serve", "--listen", f"tcp://127.0.0.1:{port}"], capsys)
