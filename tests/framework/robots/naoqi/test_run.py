@@ -28,9 +28,12 @@ from framework.core.events import (
     ErrorEvent,
     FeedbackScored,
     LogMessage,
+    QuestionDetected,
     RobotSpeechStarted,
     RoundEnded,
+    SpeechEnded,
 )
+from framework.robots.naoqi.config import ALL_SERVICES
 from framework.runtime.event_log import read_log
 from simulator.standin import SimulatedPersonDriver
 from tests.support.mosquitto import free_port
@@ -122,22 +125,40 @@ def _hri_run(*args: str) -> subprocess.Popen[str]:
 
 
 # --------------------------------------------------------------------------- whole runs
+def _run_config(script: Path, log: Path, robot: str = "sim") -> SessionConfig:
+    # words may reach the robot's side after the end of the speech (separate ALMemory signals): on a
+    # loaded machine give them 1.5 clock seconds (37 ms of wall time at speed 40), not 0.5
+    options = {} if robot == "sim" else {"asr_grace_s": 1.5}
+    return SessionConfig(
+        script=script,
+        seed=5,
+        realtime=True,
+        speed=40.0,
+        decision="random",
+        log=log,
+        transcript=False,
+        robot=robot,
+        robot_options=options,
+    )
+
+
+def _speech(log: Path) -> tuple[list[int], list[str], list[str]]:
+    """Per round the questions the MPC sees, then every question's and every utterance's text."""
+    messages = read_log(log)
+    counts = [
+        int(m.event.observation["number_of_question_asked"])
+        for m in messages
+        if isinstance(m.event, RoundEnded)
+    ]
+    questions = [m.event.text for m in messages if isinstance(m.event, QuestionDetected)]
+    said = [m.event.text for m in messages if isinstance(m.event, SpeechEnded)]
+    return counts, questions, said
+
+
 def test_a_script_across_libqi_the_person_sees_what_the_robot_did(script: Path, tmp_path: Path) -> None:
     log = tmp_path / "run.jsonl"
     with running_standin(SimulatedPersonDriver("talkative", seed=5), speed=40.0) as standin:
-        session = Session(
-            SessionConfig(
-                script=script,
-                seed=5,
-                realtime=True,
-                speed=40.0,
-                decision="random",
-                log=log,
-                transcript=False,
-                robot=robot_url(standin),
-            )
-        )
-        result = session.run()
+        result = Session(_run_config(script, log, robot_url(standin))).run()
     assert result.ok, (result.error, [t.error for t in result.talks])
     talk = result.talks[0]
     assert len(talk.rounds) == 4 and not any(r.timed_out for r in talk.rounds)
@@ -173,6 +194,12 @@ def test_a_script_across_libqi_the_person_sees_what_the_robot_did(script: Path, 
     assert causes[:2] == ["robot_readback", "talk_start"]  # read back from the robot, then the talk's state
     talks = [v for k, v in standin.robot_events if k == "AdaptiveHRI/TalkStarted"]
     assert talks == [[0, talk_strategy(events)]]
+    # the same person, seed and decisions in simulation: the same questions and utterances, so the
+    # same number of questions per round for the MPC (each question once, each utterance's text once)
+    simulated = tmp_path / "sim.jsonl"
+    assert Session(_run_config(script, simulated)).run().ok
+    counts, questions, said = _speech(log)
+    assert sum(counts) > 0 and (counts, questions, said) == _speech(simulated)
 
 
 def talk_strategy(events: list[dict[str, Any]]) -> str:
@@ -278,6 +305,36 @@ def test_robot_lost_mid_interview_ends_the_run_cleanly(script: Path, tmp_path: P
     assert len(finished) == 1 and finished[0].status in ("cancelled", "failed")  # the talk was cut short
 
 
+def test_a_call_that_hangs_at_talk_start_is_logged_and_says_where(
+    script: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Like a lost robot: the log says why and where the run stopped, and the talk is marked failed."""
+    log = tmp_path / "run.jsonl"
+    with running_standin() as standin:
+        standin.stall("ALTextToSpeech", "setVolume")  # the first setVolume is the talk's start state
+        try:
+            rc, out, err = _hri(
+                [
+                    *("run", str(script), "--robot", robot_url(standin), "--decision", "random"),
+                    *("--robot-option", "call_timeout_s=1", "--log", str(log), "--quiet"),
+                ],
+                capsys,
+            )
+        finally:
+            standin.release()
+    where = "robot failed at the start of talk 0: ALTextToSpeech.setVolume did not answer within 1 s"
+    assert rc == 1 and len(_lines(err)) == 1 and err.startswith(f"error: {where} - "), err
+    messages = read_log(log)
+    errors = [m.event for m in messages if isinstance(m.event, ErrorEvent)]
+    assert [e.message for e in errors] == ["ALTextToSpeech.setVolume did not answer within 1 s"]
+    stopped = [
+        m.event.message for m in messages if isinstance(m.event, LogMessage) and m.event.level == "error"
+    ]
+    assert stopped == [f"run stopped: {where}"]
+    finished = [m.event for m in messages if isinstance(m.event, ActivityFinished)]
+    assert [(f.talk, f.status) for f in finished] == [(0, "failed")]
+
+
 def test_ctrl_c_stops_the_robot_speaking_before_exiting(tmp_path: Path) -> None:
     script = tmp_path / "long.yaml"
     script.write_text(LONG_SPEECH)
@@ -380,11 +437,26 @@ def test_serve_prints_one_ready_line_and_stops_cleanly_on_sigint() -> None:
 
 
 def test_serve_refuses_what_it_cannot_serve(capsys: pytest.CaptureFixture[str]) -> None:
+    rc, out, err = _hri(["robot", "serve", "--omit", "ALGazeAnalysis", "--omit", "ALGazeAnalyzis"], capsys)
+    assert (rc, out) == (2, "") and _lines(err) == [
+        "error: --omit 'ALGazeAnalyzis': the stand-in hosts no such NAOqi service; did you mean "
+        f"'ALGazeAnalysis'? (it hosts {', '.join(sorted(ALL_SERVICES))})"
+    ]
     rc, out, err = _hri(["robot", "serve", "--listen", "tcps://127.0.0.1:0"], capsys)
     assert (rc, out) == (2, "") and _lines(err) == [
         "error: --listen 'tcps://127.0.0.1:0': expected tcp://HOST:PORT (a stand-in cannot serve tcps: "
         "libqi-python cannot set a certificate)"
     ]
+    for listen, problem in [  # each says what is wrong with the URL given, in its scheme
+        ("tcp://127.0.0.1:99999", "tcp port '99999' is not 0-65535"),
+        ("tcp://127.0.0.1", "no tcp port"),
+        ("udp://127.0.0.1:5", "a stand-in cannot serve udp"),
+        ("127.0.0.1:5", "no scheme"),
+    ]:
+        rc, out, err = _hri(["robot", "serve", "--listen", listen], capsys)
+        assert (rc, out) == (2, "") and _lines(err) == [
+            f"error: --listen {listen!r}: expected tcp://HOST:PORT ({problem})"
+        ], err
     with running_standin() as taken:
         port = taken.url.rsplit(":", 1)[1]
         rc, out, err = _hri(["robot", "serve", "--listen", f"tcp://127.0.0.1:{port}"], capsys)
