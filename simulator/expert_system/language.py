@@ -71,6 +71,19 @@ MAX_RULES = 256
 MAX_ALTERNATIVES = 100
 #: Size of a rule file.
 MAX_RULE_FILE_BYTES = 1024 * 1024
+#: Longest token an error message repeats; a longer one is described, not shown (it may be a
+#: secret pasted into the file by mistake).
+MAX_SHOWN_TOKEN = 32
+
+# What a rule file starts with, after blank lines and comments: the word ``rule``.
+_RULE_FILE_START = re.compile(r"(?:[ \t\r\n]+|\#[^\n]*)*(?:rule(?![A-Za-z0-9_])|\Z)")
+
+
+def _shown(text: str) -> str:
+    """A token as an error message may repeat it: short and printable, else only described."""
+    if len(text) <= MAX_SHOWN_TOKEN and text.isprintable() and text.isascii():
+        return repr(text)
+    return f"a {len(text)}-character word"
 
 
 @dataclass(frozen=True)
@@ -159,13 +172,21 @@ class _Parser:
         self.i = 0
 
     def _tokenize(self, text: str) -> list[Token]:
+        if not _RULE_FILE_START.match(text):
+            # Not a rule file (e.g. a credentials file given by mistake): say so without repeating
+            # any of its content.
+            raise ValidationError(
+                [Problem(self.file, 1, 1, "not a rule file (expected 'rule NAME priority N:' or a comment)")]
+            )
         out: list[Token] = []
         line, line_start, pos = 1, 0, 0
         while pos < len(text):
             m = _TOKEN.match(text, pos)
             col = pos - line_start + 1
             if not m:
-                raise ValidationError([Problem(self.file, line, col, f"unexpected character {text[pos]!r}")])
+                raise ValidationError(
+                    [Problem(self.file, line, col, f"unexpected character {_shown(text[pos])}")]
+                )
             kind = m.lastgroup or ""
             if kind == "nl":
                 line += 1
@@ -183,7 +204,7 @@ class _Parser:
         return self.tokens[min(self.i + k, len(self.tokens) - 1)]
 
     def error(self, tok: Token, msg: str) -> ValidationError:
-        found = "end of file" if tok.kind == "eof" else repr(tok.text)
+        found = "end of file" if tok.kind == "eof" else _shown(tok.text)
         return ValidationError([Problem(self.file, tok.line, tok.col, f"{msg}, found {found}")])
 
     def expect(self, text: str) -> Token:
@@ -339,7 +360,7 @@ def _check(rf: RuleFile) -> list[Problem]:
                     rf.file,
                     r.line,
                     r.col,
-                    f"duplicate rule name {r.name!r} (first at line {seen[r.name].line})",
+                    f"duplicate rule name {_shown(r.name)} (first at line {seen[r.name].line})",
                 )
             )
         seen.setdefault(r.name, r)
@@ -347,7 +368,10 @@ def _check(rf: RuleFile) -> list[Problem]:
             if r.target in BASE_FACTS:
                 problems.append(
                     Problem(
-                        rf.file, r.line, r.col, f"rule {r.name}: cannot emit {r.target!r}, it is a base fact"
+                        rf.file,
+                        r.line,
+                        r.col,
+                        f"rule {r.name}: cannot emit {_shown(r.target)}, it is a base fact",
                     )
                 )
             emitted_at[r.target] = min(r.priority, emitted_at.get(r.target, r.priority))
@@ -389,7 +413,10 @@ def _check(rf: RuleFile) -> list[Problem]:
                         )
                         problems.append(
                             Problem(
-                                rf.file, t.line, t.col, f"{base[0]} has no field {t.field!r} (known: {hint})"
+                                rf.file,
+                                t.line,
+                                t.col,
+                                f"{base[0]} has no field {_shown(t.field)} (known: {hint})",
                             )
                         )
                         continue
@@ -420,14 +447,14 @@ def _check(rf: RuleFile) -> list[Problem]:
                                     f"{t.field} is a category: use == or != (not {t.op})",
                                 )
                             )
-                        bad = [v for v in t.values if v not in allowed]
+                        bad = [_shown(str(v)) for v in t.values if v not in allowed]
                         if bad:
                             problems.append(
                                 Problem(
                                     rf.file,
                                     t.line,
                                     t.col,
-                                    f"{t.field} cannot be {bad[0]!r} (known: {', '.join(allowed)})",
+                                    f"{t.field} cannot be {bad[0]} (known: {', '.join(allowed)})",
                                 )
                             )
                 continue
@@ -438,7 +465,7 @@ def _check(rf: RuleFile) -> list[Problem]:
                             rf.file,
                             p.line,
                             p.col,
-                            f"rule {r.name}: fact {k!r} is neither a base fact "
+                            f"rule {r.name}: fact {_shown(k)} is neither a base fact "
                             f"({', '.join(BASE_FACTS)}) nor emitted by any rule",
                         )
                     )
@@ -448,7 +475,7 @@ def _check(rf: RuleFile) -> list[Problem]:
                             rf.file,
                             p.line,
                             p.col,
-                            f"rule {r.name} (priority {r.priority}) uses fact {k!r}, "
+                            f"rule {r.name} (priority {r.priority}) uses fact {_shown(k)}, "
                             f"which is first emitted at priority {emitted_at[k]}: a rule "
                             "can only use facts of earlier levels (smaller numbers)",
                         )
@@ -456,7 +483,9 @@ def _check(rf: RuleFile) -> list[Problem]:
             if p.tests:
                 t = p.tests[0]
                 problems.append(
-                    Problem(rf.file, t.line, t.col, f"derived fact {p.kinds[0]!r} has no fields to test")
+                    Problem(
+                        rf.file, t.line, t.col, f"derived fact {_shown(p.kinds[0])} has no fields to test"
+                    )
                 )
     if rf.rules and not any(r.conclusion == "label" for r in rf.rules):
         problems.append(Problem(rf.file, 1, 1, "no rule concludes a label (then label good|bad|neutral)"))

@@ -15,6 +15,7 @@ import pytest
 
 from framework.core.errors import DatasetError, ValidationError
 from simulator.behaviour.persona import PERSONA_DIR, load_persona_file
+from simulator.expert_system.language import parse_rules
 from tests.support.paths import INTERVIEW, REPO_ROOT
 
 SCRIPT = str(INTERVIEW)
@@ -172,6 +173,41 @@ def test_alternatives_spread_over_rules_are_counted(tmp_path: Path) -> None:
     )
     with pytest.raises(ValidationError, match="more than 100 '|' alternatives"):  # error code 107 before
         parse_rules(text, "x.rules")
+
+
+TOKEN = "ghp_SUPERSECRETTOKEN1234567890"
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ("generate", "--sims", "1", "--rules", "{f}", "--out", "{out}"),
+        ("rules", "{f}", "--plain"),
+        ("explain", "--sim", "0", "--round", "1", "--rules", "{f}"),
+    ],
+)
+def test_rule_errors_never_echo_a_file_that_is_not_a_rule_file(tmp_path: Path, argv: tuple[str, ...]) -> None:
+    f = tmp_path / "token.txt"
+    f.write_text(f"{TOKEN}\n")
+    out = tmp_path / "z.csv"
+    proc = hri(*(a.format(f=f, out=out) for a in argv), timeout=60)
+    err = one_clear_line(proc, f"{f}:1:1: not a rule file")
+    assert TOKEN not in err and "ghp" not in err, err
+    assert len(err.splitlines()) == 1, err
+
+
+def test_rule_errors_show_only_short_printable_words() -> None:
+    long_word = "ghp_" + "A" * 36  # inside a real rule file: described, not repeated
+    for text in (
+        f"# rules\nrule a priority 10:\n  all(sample) then {long_word}\n",
+        f"rule a priority 10: all({long_word}) then label bad\n",
+        f"rule a priority 10: all(sample & {long_word} > 1) then label bad\n",
+    ):
+        with pytest.raises(ValidationError) as info:
+            parse_rules(text, "x.rules")
+        assert long_word not in str(info.value) and "40-character word" in str(info.value), info.value
+    with pytest.raises(ValidationError, match="found 'shout'"):  # a short word is still shown
+        parse_rules("rule a priority 10: all(sample) then shout x\n", "x.rules")
 
 
 # ---------------------------------------------------------------------------------- datasets
