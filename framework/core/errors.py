@@ -46,6 +46,10 @@ class ModelFileError(HriError):
     """A model file that cannot be loaded (corrupt, wrong schema version, not a model)."""
 
 
+class AdaptationError(HriError):
+    """Adapting the user model between talks failed (e.g. retraining refused its parameters)."""
+
+
 class DatasetError(HriError):
     """A dataset file that cannot be used (missing columns, wrong types, empty)."""
 

@@ -47,11 +47,11 @@ from typing import Any
 import numpy as np
 from sklearn.base import clone
 
-from framework.core.errors import ConfigError
+from framework.core.errors import AdaptationError, ConfigError, HriError
 from framework.interaction.expressive_state import ADAPTIVE_ACTIONS
 from framework.interaction.features import N_STATE, STATE_NAMES
 from framework.learning.dataset import Dataset
-from framework.learning.user_models.base import UserModel, encode_labels, register_user_model
+from framework.learning.user_models.base import ParamSpec, UserModel, encode_labels, register_user_model
 from framework.learning.user_models.paper import LightGBMModel
 
 log = logging.getLogger(__name__)
@@ -146,6 +146,7 @@ class VotingEnsemble(UserModel):
     """
 
     name = "ensemble"
+    param_specs = {"members": ParamSpec("models", none_ok=True)}
 
     def __init__(self, members: list[UserModel] | None = None) -> None:
         self.members = members
@@ -270,7 +271,19 @@ class Adapter:
 
     def adapt(self, talk: int) -> UserModel:
         """Build (blocking) and return the model for the talk after ``talk``; the talk's samples
-        join the person's history."""
+        join the person's history. A failure of the model's own training (e.g. LightGBM refusing
+        a parameter) is an :class:`~framework.core.errors.AdaptationError` of one line."""
+        try:
+            return self._adapt(talk)
+        except (HriError, MemoryError):
+            raise
+        except Exception as exc:  # noqa: BLE001 - any library's training error, e.g. LightGBMError
+            first = (str(exc).strip().splitlines() or [""])[0][:200]
+            raise AdaptationError(
+                f"adapting {self.base_model.name} after talk {talk} failed: {type(exc).__name__}: {first}"
+            ) from exc
+
+    def _adapt(self, talk: int) -> UserModel:
         talk_X = np.vstack(self._talk_X) if self._talk_X else np.zeros((0, N_INPUT))
         talk_y = np.concatenate(self._talk_y) if self._talk_y else np.zeros(0, dtype=np.int64)
         self._X.append(talk_X)

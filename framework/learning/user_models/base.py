@@ -20,8 +20,10 @@ modules. :func:`make_user_model` builds one by name.
 
 from __future__ import annotations
 
+import math
 from abc import abstractmethod
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -90,6 +92,9 @@ class UserModel(Plugin, ClassifierMixin, BaseEstimator):  # type: ignore[misc]  
     #: Whether loading a model file predicts a few probe rows to check the model works
     #: (False for models whose predictions consume state, like the random baseline).
     probe_on_load: ClassVar[bool] = True
+    #: Type and range of each hyper-parameter (:class:`ParamSpec`) where :data:`PARAM_BOUNDS`
+    #: has none or another: checked for parameters read from a model file (:func:`check_params`).
+    param_specs: ClassVar[Mapping[str, ParamSpec]] = {}
 
     def fit(self, X: Any, y: Any, sample_weight: Any = None) -> UserModel:
         Xa = as_inputs(X, None)
@@ -165,30 +170,94 @@ class UserModel(Plugin, ClassifierMixin, BaseEstimator):  # type: ignore[misc]  
         return f"{self.name}({', '.join(f'{k}={v!r}' for k, v in sorted(params.items()))})"
 
 
-#: Hyper-parameters that size work (threads, trees, leaves): bounds for values read from a
-#: model file, so that a crafted file cannot make adaptation start a million threads.
-PARAM_BOUNDS: dict[str, tuple[int, int]] = {
-    "n_jobs": (-1, 256),
-    "n_estimators": (1, 100_000),
-    "num_leaves": (2, 131_072),
-    "n_neighbors": (1, 1_000_000),
-    "n_bins": (1, 100_000),
+@dataclass(frozen=True)
+class ParamSpec:
+    """What one hyper-parameter read from a model file may be: its type and range.
+
+    Every built-in model declares one for each of its parameters (:attr:`UserModel.param_specs`),
+    so that a crafted or hand-edited file is refused when it loads, with one line naming the
+    parameter, instead of failing inside LightGBM or scikit-learn at the first adaptation.
+    """
+
+    kind: str  # "int" | "number" | "choice" | "models"
+    lo: float = 0.0
+    hi: float = 0.0
+    lo_open: bool = False
+    choices: tuple[str, ...] = ()
+    none_ok: bool = False
+
+    def expected(self) -> str:
+        if self.kind == "choice":
+            what = f"one of {', '.join(self.choices)}"
+        elif self.kind == "models":
+            what = "a list of user models"
+        else:
+            what = "an integer" if self.kind == "int" else "a finite number"
+            if self.kind == "int":
+                what += f" in {int(self.lo or 0)}..{int(self.hi or 0)}"
+            else:
+                what += f" in {'(' if self.lo_open else '['}{self.lo:g}, {self.hi:g}]"
+        return f"{what} or null" if self.none_ok else what
+
+    def accepts(self, v: Any) -> bool:
+        if v is None:
+            return self.none_ok
+        if self.kind == "choice":
+            return isinstance(v, str) and v in self.choices
+        if self.kind == "models":
+            return isinstance(v, list | tuple) and bool(v) and all(isinstance(m, UserModel) for m in v)
+        if isinstance(v, bool) or not isinstance(v, int | np.integer | float | np.floating):
+            return False
+        if self.kind == "int" and not isinstance(v, int | np.integer):
+            return False
+        x = float(v)
+        if not math.isfinite(x):
+            return False
+        return (self.lo < x if self.lo_open else self.lo <= x) and x <= self.hi
+
+
+def int_in(lo: int, hi: int, *, none_ok: bool = False) -> ParamSpec:
+    return ParamSpec("int", lo, hi, none_ok=none_ok)
+
+
+def number_in(lo: float, hi: float, *, lo_open: bool = False) -> ParamSpec:
+    return ParamSpec("number", lo, hi, lo_open=lo_open)
+
+
+def one_of(*choices: str) -> ParamSpec:
+    return ParamSpec("choice", choices=choices)
+
+
+#: Specs shared by the built-in models. The work-sizing ones (threads, trees, leaves) are bounds
+#: so that a crafted file cannot make adaptation start a million threads.
+PARAM_BOUNDS: dict[str, ParamSpec] = {
+    "n_jobs": int_in(-1, 256),
+    "n_estimators": int_in(1, 100_000),
+    "num_leaves": int_in(2, 131_072),
+    "n_neighbors": int_in(1, 1_000_000),
+    "n_bins": int_in(1, 100_000),
+    "learning_rate": number_in(0.0, 10.0, lo_open=True),
+    "seed": int_in(0, 2**32 - 1),  # scikit-learn's random_state
+    "criterion": one_of("gini", "entropy", "log_loss"),
 }
 
 
+class ParamError(ValueError):
+    """A hyper-parameter read from a model file is unknown, of the wrong type or out of range."""
+
+
 def check_params(cls: type[UserModel], params: dict[str, Any]) -> None:
-    """``ValueError`` unless ``params`` are declared options of ``cls`` and those of
-    :data:`PARAM_BOUNDS` are integers within their bounds (for parameters read from files)."""
+    """:class:`ParamError` unless ``params`` are declared options of ``cls``, each of the type and in
+    the range its :class:`ParamSpec` says (:attr:`UserModel.param_specs`, then
+    :data:`PARAM_BOUNDS`; for parameters read from files)."""
     unknown = sorted(set(params) - set(cls.defaults))
     if unknown:
-        raise ValueError(f"{cls.name}: unknown parameter(s) {', '.join(unknown)[:200]}")
-    for key, (lo, hi) in PARAM_BOUNDS.items():
-        if key in params:
-            v = params[key]
-            if isinstance(v, bool) or not isinstance(v, int | np.integer) or not lo <= int(v) <= hi:
-                raise ValueError(
-                    f"{cls.name}: parameter {key} = {str(v)[:40]} is not an integer in {lo}..{hi}"
-                )
+        raise ParamError(f"{cls.name}: unknown parameter(s) {', '.join(unknown)[:200]}")
+    for key, v in params.items():
+        spec = cls.param_specs.get(key) or PARAM_BOUNDS.get(key)
+        if spec is not None and not spec.accepts(v):
+            shown = repr(v) if isinstance(v, str) else str(v)
+            raise ParamError(f"{cls.name}: parameter {key} = {shown[:40]} is not {spec.expected()}")
 
 
 def checked_proba(proba: Any, n_rows: int, who: str = "user model") -> np.ndarray:

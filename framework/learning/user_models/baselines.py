@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from framework.interaction.features import MODEL_INPUT_NAMES
-from framework.learning.user_models.base import N_LABELS, UserModel, register_user_model
+from framework.learning.user_models.base import N_LABELS, UserModel, int_in, number_in, register_user_model
 
 
 @register_user_model
@@ -25,6 +25,7 @@ class RandomModel(UserModel):
 
     name = "random"
     probe_on_load = False  # predicting draws from its generator
+    param_specs = {"seed": int_in(0, 2**64 - 1)}  # numpy's default_rng
 
     def __init__(self, seed: int = 0) -> None:
         self.seed = seed
@@ -41,6 +42,7 @@ class OneRuleModel(UserModel):
     """Holte's 1R: the best single column, binned."""
 
     name = "one_rule"
+    param_specs = {"smoothing": number_in(0.0, 1e6)}
 
     def __init__(self, n_bins: int = 6, smoothing: float = 1.0) -> None:
         self.n_bins = n_bins

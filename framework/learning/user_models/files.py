@@ -51,7 +51,7 @@ import numpy as np
 from framework.core.errors import ModelFileError
 from framework.core.files import atomic_write
 from framework.interaction.features import FEATURE_SCHEMA_VERSION, LABELS, MODEL_INPUT_NAMES
-from framework.learning.user_models.base import USER_MODELS, UserModel, checked_proba
+from framework.learning.user_models.base import USER_MODELS, ParamError, UserModel, checked_proba
 from framework.learning.user_models.lgbm_text import LightGBMTextError
 
 log = logging.getLogger(__name__)
@@ -274,7 +274,7 @@ def load_model(path: str | Path, *, trust: bool = False) -> LoadedModel:
             )
     except ModelFileError:
         raise
-    except (StateError, LightGBMTextError) as exc:
+    except (StateError, LightGBMTextError, ParamError) as exc:
         raise ModelFileError(f"{path}: invalid model file, refused: {exc}") from None
     except (
         zlib.error,

@@ -37,6 +37,9 @@ from framework.learning.user_models.base import (
     N_LABELS,
     UserModel,
     check_params,
+    int_in,
+    number_in,
+    one_of,
     register_user_model,
     spread_proba,
 )
@@ -86,6 +89,7 @@ class DecisionTreeModel(_SklearnModel):
     """Decision Tree (gini)."""
 
     name = "dt"
+    param_specs = {"max_depth": int_in(1, 100_000, none_ok=True), "min_samples_leaf": int_in(1, 10**9)}
 
     def __init__(
         self, criterion: str = "gini", max_depth: int | None = None, min_samples_leaf: int = 1, seed: int = 0
@@ -114,6 +118,7 @@ class RandomForestModel(_SklearnModel):
     """
 
     name = "rf"
+    param_specs = {"max_features": number_in(0.0, 1.0, lo_open=True)}
     SMALL_BATCH: ClassVar[int] = 2000
 
     def __init__(
@@ -169,6 +174,7 @@ class KNNModel(_SklearnModel):
 
     name = "knn"
     supports_sample_weight = False
+    param_specs = {"weights": one_of("uniform", "distance")}
 
     def __init__(self, n_neighbors: int = 5, weights: str = "uniform") -> None:
         self.n_neighbors = n_neighbors
@@ -235,6 +241,11 @@ class LightGBMModel(UserModel):
 
     name = "lgbm"
     payload_format = "lightgbm-text"
+    param_specs = {
+        "subsample": number_in(0.0, 1.0, lo_open=True),
+        "min_child_samples": int_in(0, 10**9),
+        "seed": int_in(-(2**31), 2**31 - 1),  # LightGBM's C int
+    }
     #: Batches up to this many rows predict on one thread through the C API directly.
     SMALL_BATCH: ClassVar[int] = 512
 

@@ -4,13 +4,14 @@ raises the reward for simulated individuals who differ from the base persona."""
 from __future__ import annotations
 
 import asyncio
+import copy
 from typing import Any
 
 import numpy as np
 import pytest
 
 from framework.core.clock import VirtualClock, WallClock
-from framework.core.errors import ConfigError
+from framework.core.errors import AdaptationError, ConfigError
 from framework.decision.module import DecisionContext, Feedback, decide_now
 from framework.decision.mpc import MPCDecision
 from framework.interaction.expressive_state import ADAPTIVE_ACTIONS, ExpressiveState
@@ -255,3 +256,18 @@ def test_bad_adaptation_options(base: Any) -> None:
         MPCDecision(model=model, adapt=True, adapt_strategy="magic").prepare()
     with pytest.raises(ConfigError, match="unknown adaptation option"):
         MPCDecision(model=model, adapt=True, adapt_options={"base_size": 3}).prepare()
+
+
+def test_a_failing_retraining_is_one_line(base: Any) -> None:
+    """Before: LightGBM's two-line 'Check failed: (bagging_fraction) <= (1.0)' as an internal
+    error (a parameter the model-file checks now refuse; here set in memory)."""
+    model, ds = base
+    broken = copy.deepcopy(model)
+    broken.subsample = 5.0
+    adapter = Adapter(broken, ds, AdaptationConfig(base_samples=20), seed=0)
+    adapter.add(ds.model_inputs()[:12], ds.y[:12])
+    with pytest.raises(AdaptationError) as info:
+        adapter.adapt(0)
+    msg = str(info.value)
+    assert msg.startswith("adapting lgbm after talk 0 failed: LightGBMError: "), msg
+    assert "bagging_fraction" in msg and "\n" not in msg

@@ -372,3 +372,67 @@ def test_decision_service_loads_a_pickle_only_when_trusted(tmp_path: Path) -> No
     with pytest.raises(ModelFileError, match="pickled model file"):
         asyncio.run(start(False))
     assert asyncio.run(start(True)).name == "dt"
+
+
+def _with_params(path: Path, edit: dict[str, Any]) -> Path:
+    """The model file at ``path`` with ``edit`` merged into the parameters it is built from
+    (the header's for LightGBM, the plain-data payload's otherwise)."""
+    header, payload = _split(path)
+    if header["payload_format"] == "lightgbm-text":
+        return _write(path, {**header, "params": {**header["params"], **edit}}, payload)
+    raw = zlib.decompress(payload)
+    nl = raw.index(b"\n")
+    doc = json.loads(raw[:nl])
+    doc["model"]["params"].update(edit)
+    return _write(path, header, zlib.compress(json.dumps(doc).encode() + raw[nl:]))
+
+
+@pytest.mark.parametrize(
+    "name,key,value,expected",
+    [
+        ("lgbm", "subsample", 5.0, "a finite number in (0, 1]"),
+        ("lgbm", "subsample", 0.0, "a finite number in (0, 1]"),
+        ("lgbm", "min_child_samples", -5, "an integer in 0..1000000000"),
+        ("lgbm", "learning_rate", "x", "a finite number in (0, 10]"),
+        ("lgbm", "learning_rate", 1e308, "a finite number in (0, 10]"),
+        ("lgbm", "learning_rate", float("nan"), "a finite number in (0, 10]"),
+        ("lgbm", "num_leaves", 8.5, "an integer in 2..131072"),
+        ("lgbm", "seed", True, "an integer"),
+        ("rf", "max_features", 3.0, "a finite number in (0, 1]"),
+        ("rf", "criterion", "chaos", "one of gini, entropy, log_loss"),
+        ("dt", "max_depth", 0, "an integer in 1..100000 or null"),
+        ("dt", "min_samples_leaf", "1", "an integer in 1..1000000000"),
+        ("adaboost", "learning_rate", -1.0, "a finite number in (0, 10]"),
+        ("knn", "weights", "heavy", "one of uniform, distance"),
+        ("one_rule", "smoothing", -1.0, "a finite number in [0, 1e+06]"),
+        ("random", "seed", -3, "an integer in 0.."),
+    ],
+)
+def test_every_parameter_is_checked_at_load(
+    name: str, key: str, value: Any, expected: str, tmp_path: Path
+) -> None:
+    """A hand-edited parameter is refused when the file loads (before: LightGBM's 'Check
+    failed: (bagging_fraction) <= (1.0)' at the first adaptation, as an internal error)."""
+    path = _with_params(save_model(_fitted(name), tmp_path / "m.hrimodel"), {key: value})
+    with pytest.raises(ModelFileError) as info:
+        load_model(path)
+    msg = str(info.value)
+    assert msg.startswith(f"{path}: invalid model file, refused: {name}: parameter {key} = "), msg
+    assert msg.endswith(f"is not {expected}") or f"is not {expected}" in msg, msg
+    assert "\n" not in msg
+
+
+def test_every_built_in_parameter_has_a_spec() -> None:
+    from framework.learning.user_models.base import PARAM_BOUNDS, USER_MODELS, check_params
+
+    for name in USER_MODELS.names():
+        cls = USER_MODELS.get(name)
+        if not cls.__module__.startswith("framework."):
+            continue
+        missing = [k for k in cls.defaults if k not in cls.param_specs and k not in PARAM_BOUNDS]
+        assert not missing, f"{name}: no ParamSpec for {missing}"
+        check_params(cls, dict(cls.defaults))  # the defaults themselves pass
+    ens = USER_MODELS.get("ensemble")
+    check_params(ens, {"members": [_fitted("dt")]})
+    with pytest.raises(ValueError, match="members = .* is not a list of user models"):
+        check_params(ens, {"members": ["dt"]})
