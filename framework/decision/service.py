@@ -28,7 +28,10 @@ Validation
     (:func:`request_problem`): the client id must be a safe topic level
     (:func:`framework.core.topics.segment_problem`) equal to the request topic's last level, the
     request id a short printable string, the kind and protocol known, the context an object of
-    bounded depth and size whose numbers are finite and bounded (:class:`ServiceLimits`). A
+    bounded depth and size whose numbers are finite and bounded (:class:`ServiceLimits`), and a
+    decide / feedback context field by field (:func:`context_problem`, :func:`feedback_problem`:
+    observation shares in [0, 1], counts non-negative integers, robot-state values in their
+    enumerations, known action names, a finite reward, a known label, no unknown field). A
     request that fails is refused: counted (``refused``), logged in one line (the first ten,
     then every power of two), and answered with an error only when its client id and request
     id are valid. A request whose client id is on a topic of another client is refused, so with
@@ -79,6 +82,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import copy
+import dataclasses
 import logging
 import math
 import threading
@@ -92,6 +96,9 @@ from framework.core.bus import EventBus
 from framework.core.errors import ConfigError, HriError
 from framework.core.events import (
     DECISION_PROTOCOL,
+    EMOTIONS,
+    GAZE_DIRECTIONS,
+    GAZE_STRATEGIES,
     DecisionReply,
     DecisionRequest,
     JsonLimits,
@@ -108,8 +115,9 @@ from framework.decision.module import (
     Feedback,
     decide_now,
 )
-from framework.interaction.expressive_state import ADAPTIVE_ACTIONS
-from framework.interaction.observation import RoundObservation
+from framework.interaction.expressive_state import ADAPTIVE_ACTIONS, GESTURE_STYLES, LEVELS
+from framework.interaction.features import LABELS
+from framework.interaction.observation import TRIGGERED_EVENTS, RoundObservation
 
 log = logging.getLogger("adaptive_hri.decision_service")
 
@@ -253,16 +261,141 @@ def request_problem(message: Message, limits: ServiceLimits) -> str | None:
         if isinstance(talk, bool) or not isinstance(talk, int) or talk < 0:
             return "end_talk: 'talk' must be a non-negative integer"
     else:
-        decision_ctx = ctx if ev.kind == "decide" else ctx.get("context")
-        if not isinstance(decision_ctx, dict):
-            return f"{ev.kind}: the decision context must be an object"
-        candidates = decision_ctx.get("candidates", ADAPTIVE_ACTIONS)
-        if (
-            not isinstance(candidates, list | tuple)
-            or not candidates
-            or any(not isinstance(c, str) or c not in ADAPTIVE_ACTIONS for c in candidates)
-        ):
-            return f"{ev.kind}: 'candidates' must be a non-empty list of adaptive action names"
+        problem = context_problem(ctx) if ev.kind == "decide" else feedback_problem(ctx)
+        if problem is not None:
+            return f"{ev.kind}: {problem}"
+    return None
+
+
+# The schema of a decide / feedback context (what DecisionContext.from_dict and decode_feedback
+# read), checked field by field so that a bad value is refused in one line naming the field.
+_SHARE_FIELDS = ("time_from_last_question", "time_from_last_event", "user_speech_time")
+_COUNT_FIELDS = ("number_of_question_asked", "silence_detected")
+_OBSERVATION_FIELDS = frozenset(f.name for f in dataclasses.fields(RoundObservation))
+_STATE_CHOICES: dict[str, tuple[str, ...]] = {
+    "volume": LEVELS,
+    "speech_rate": LEVELS,
+    "pitch": LEVELS,
+    "gesture_style": GESTURE_STYLES,
+    "gaze_strategy": GAZE_STRATEGIES,
+}
+_STATE_FLAGS = ("movements", "gaze")
+_CONTEXT_FIELDS = frozenset(
+    {"observation", "robot_state", "candidates", "talk", "round", "person", "rounds_left"}
+)
+_FEEDBACK_FIELDS = frozenset({"context", "action", "after", "reward", "label"})
+
+
+def _is_share(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) and 0 <= v <= 1
+
+
+def _is_count(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and v >= 0
+
+
+def _unknown(d: dict[str, Any], known: frozenset[str], where: str) -> str | None:
+    extra = sorted(str(k) for k in set(d) - known)
+    return f"{where} has an unknown field {_short(extra[0], 40)}" if extra else None
+
+
+def observation_problem(d: Any, where: str) -> str | None:
+    """Why ``d`` is not a :meth:`RoundObservation.to_dict` (shares in [0, 1], counts >= 0)."""
+    if not isinstance(d, dict):
+        return f"'{where}' must be an object, not {type(d).__name__}"
+    problem = _unknown(d, _OBSERVATION_FIELDS, f"'{where}'")
+    if problem is not None:
+        return problem
+    for key in _SHARE_FIELDS:
+        if key in d and not _is_share(d[key]):
+            return f"'{where}.{key}' must be a number in [0, 1], not {_short(d[key], 40)}"
+    for key in _COUNT_FIELDS:
+        if key in d and not _is_count(d[key]):
+            return f"'{where}.{key}' must be a non-negative integer, not {_short(d[key], 40)}"
+    groups = (
+        ("emotions", EMOTIONS, _is_share, "a share in [0, 1]"),
+        ("gaze", GAZE_DIRECTIONS, _is_share, "a share in [0, 1]"),
+        ("triggered", TRIGGERED_EVENTS, _is_count, "a non-negative integer"),
+    )
+    for key, names, ok, what in groups:
+        if key not in d:
+            continue
+        group = d[key]
+        if not isinstance(group, dict):
+            return f"'{where}.{key}' must be an object, not {type(group).__name__}"
+        for name, v in group.items():
+            if name not in names:
+                return f"'{where}.{key}' has an unknown key {_short(name, 40)} (expected {', '.join(names)})"
+            if not ok(v):
+                return f"'{where}.{key}.{name}' must be {what}, not {_short(v, 40)}"
+    return None
+
+
+def robot_state_problem(d: Any, where: str) -> str | None:
+    """Why ``d`` is not an :meth:`ExpressiveState.to_dict` (every value in its enumeration)."""
+    if not isinstance(d, dict):
+        return f"'{where}' must be an object, not {type(d).__name__}"
+    problem = _unknown(d, frozenset((*_STATE_CHOICES, *_STATE_FLAGS)), f"'{where}'")
+    if problem is not None:
+        return problem
+    for key, allowed in _STATE_CHOICES.items():
+        if key in d and (not isinstance(d[key], str) or d[key] not in allowed):
+            return f"'{where}.{key}' must be one of {', '.join(allowed)}, not {_short(d[key], 40)}"
+    for key in _STATE_FLAGS:
+        if key in d and not isinstance(d[key], bool):
+            return f"'{where}.{key}' must be true or false, not {_short(d[key], 40)}"
+    return None
+
+
+def context_problem(d: Any, where: str = "") -> str | None:
+    """Why ``d`` is not a :meth:`DecisionContext.to_dict` (see :func:`request_problem`)."""
+    name = (lambda key: f"{where}.{key}") if where else (lambda key: key)
+    if not isinstance(d, dict):
+        return f"'{where or 'context'}' must be an object, not {type(d).__name__}"
+    problem = _unknown(d, _CONTEXT_FIELDS, f"'{where or 'context'}'")
+    for key in ("observation", "robot_state"):
+        if problem is None and key not in d:
+            problem = f"'{name(key)}' is missing"
+    problem = (
+        problem
+        or observation_problem(d["observation"], name("observation"))
+        or robot_state_problem(d["robot_state"], name("robot_state"))
+    )
+    if problem is not None:
+        return problem
+    candidates = d.get("candidates", ADAPTIVE_ACTIONS)
+    if (
+        not isinstance(candidates, list | tuple)
+        or not candidates
+        or any(not isinstance(c, str) or c not in ADAPTIVE_ACTIONS for c in candidates)
+    ):
+        return f"'{name('candidates')}' must be a non-empty list of adaptive action names"
+    for key in ("talk", "round"):
+        if key in d and not _is_count(d[key]):
+            return f"'{name(key)}' must be a non-negative integer, not {_short(d[key], 40)}"
+    if d.get("rounds_left") is not None and not _is_count(d["rounds_left"]):
+        return f"'{name('rounds_left')}' must be a non-negative integer or null"
+    if "person" in d and (not isinstance(d["person"], str) or len(d["person"]) > MAX_REQUEST_ID_CHARS):
+        return f"'{name('person')}' must be a string of at most {MAX_REQUEST_ID_CHARS} characters"
+    return None
+
+
+def feedback_problem(d: dict[str, Any]) -> str | None:
+    """Why ``d`` is not an :func:`encode_feedback` (see :func:`request_problem`)."""
+    problem = _unknown(d, _FEEDBACK_FIELDS, "the feedback")
+    for key in sorted(_FEEDBACK_FIELDS - {"label"}):
+        if problem is None and key not in d:
+            problem = f"'{key}' is missing"
+    problem = problem or context_problem(d["context"], "context") or observation_problem(d["after"], "after")
+    if problem is not None:
+        return problem
+    if not isinstance(d["action"], str) or d["action"] not in ADAPTIVE_ACTIONS:
+        return f"'action' must be an adaptive action name, not {_short(d['action'], 40)}"
+    reward = d["reward"]
+    if isinstance(reward, bool) or not isinstance(reward, int | float) or not math.isfinite(reward):
+        return f"'reward' must be a finite number, not {_short(reward, 40)}"
+    if d.get("label") is not None and d["label"] not in LABELS:
+        return f"'label' must be one of {', '.join(LABELS)} or null, not {_short(d['label'], 40)}"
     return None
 
 

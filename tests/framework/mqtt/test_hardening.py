@@ -233,6 +233,124 @@ def test_request_schema_refuses_with_one_line(caplog: pytest.LogCaptureFixture) 
     assert not any(r.exc_info for r in caplog.records)
 
 
+def _feedback_ctx() -> dict[str, Any]:
+    return {
+        "context": CTX.to_dict(),
+        "action": "louder",
+        "after": RoundObservation().to_dict(),
+        "reward": 0.5,
+    }
+
+
+def _with(d: dict[str, Any], path: str, value: Any) -> dict[str, Any]:
+    d = json.loads(json.dumps(d))
+    *outer, last = path.split(".")
+    inner = d
+    for key in outer:
+        inner = inner[key]
+    if value is _DROP:
+        del inner[last]
+    else:
+        inner[last] = value
+    return d
+
+
+_DROP = object()
+
+
+@pytest.mark.parametrize(
+    "kind,context,expected",
+    [
+        (
+            "decide",
+            _with(CTX.to_dict(), "observation", "str"),
+            "decide: 'observation' must be an object, not str",
+        ),
+        ("decide", _with(CTX.to_dict(), "observation", _DROP), "decide: 'observation' is missing"),
+        (
+            "decide",
+            _with(CTX.to_dict(), "robot_state.volume", "ultra"),
+            "'robot_state.volume' must be one of low,",
+        ),
+        ("decide", _with(CTX.to_dict(), "robot_state.gaze", 3), "'robot_state.gaze' must be true or false"),
+        (
+            "decide",
+            _with(CTX.to_dict(), "observation.gaze.contact", -5),
+            "'observation.gaze.contact' must be a share",
+        ),
+        (
+            "decide",
+            _with(CTX.to_dict(), "observation.gaze.INJECTED", 0.5),
+            "'observation.gaze' has an unknown key",
+        ),
+        (
+            "decide",
+            _with(CTX.to_dict(), "observation.emotions.happy", 1.5),
+            "'observation.emotions.happy' must be",
+        ),
+        ("decide", _with(CTX.to_dict(), "observation.user_speech_time", "x"), "must be a number in [0, 1]"),
+        (
+            "decide",
+            _with(CTX.to_dict(), "observation.silence_detected", -1),
+            "must be a non-negative integer",
+        ),
+        (
+            "decide",
+            _with(CTX.to_dict(), "observation.triggered.face_lost", 0.5),
+            "must be a non-negative integer",
+        ),
+        ("decide", _with(CTX.to_dict(), "talk", -1), "decide: 'talk' must be a non-negative integer"),
+        ("decide", _with(CTX.to_dict(), "mood", 1), "decide: 'context' has an unknown field 'mood'"),
+        ("feedback", {}, "feedback: 'action' is missing"),
+        ("feedback", _with(_feedback_ctx(), "context", _DROP), "feedback: 'context' is missing"),
+        (
+            "feedback",
+            _with(_feedback_ctx(), "context.observation", _DROP),
+            "'context.observation' is missing",
+        ),
+        ("feedback", _with(_feedback_ctx(), "context.robot_state.pitch", "x"), "'context.robot_state.pitch'"),
+        ("feedback", _with(_feedback_ctx(), "after.gaze.contact", 7), "'after.gaze.contact' must be a share"),
+        ("feedback", _with(_feedback_ctx(), "action", "dance"), "'action' must be an adaptive action name"),
+        ("feedback", _with(_feedback_ctx(), "reward", "high"), "'reward' must be a finite number"),
+        ("feedback", _with(_feedback_ctx(), "label", "great"), "'label' must be one of bad, neutral, good"),
+    ],
+)
+def test_request_context_is_schema_checked(kind: str, context: dict[str, Any], expected: str) -> None:
+    """Before: AttributeError / KeyError as the reply, or a decision on an impossible state."""
+
+    async def main() -> list[DecisionReply]:
+        bus = EventBus(clock)
+        svc = DecisionService(bus, module="random")
+        await svc.start()
+        await bus.start()
+        replies = bus.subscribe("decision/reply/#")
+        ev = DecisionRequest(request_id="r", client="a", context=context, run="x", kind=kind)
+        bus.deliver(Message("decision/request/a", ev, 0.0, 1, origin="attacker"))
+        await clock.sleep(0.1)
+        assert svc.summary()["refused"] == 1
+        got = [m.event for m in (replies.get_nowait() for _ in range(len(replies))) if m is not None]
+        await svc.stop()
+        await bus.stop()
+        return [e for e in got if isinstance(e, DecisionReply)]
+
+    clock = VirtualClock()
+    (reply,) = clock.run(main())
+    assert reply.error.startswith("refused: ") and expected in reply.error, reply.error
+    assert "\n" not in reply.error
+
+
+def test_valid_contexts_pass_the_schema() -> None:
+    from framework.decision.service import context_problem, feedback_problem
+
+    assert context_problem(CTX.to_dict()) is None
+    assert (
+        context_problem(DecisionContext(RoundObservation(), ExpressiveState(), rounds_left=3).to_dict())
+        is None
+    )
+    assert feedback_problem({**_feedback_ctx(), "label": "good"}) is None
+    assert feedback_problem(_feedback_ctx()) is None
+
+
 def test_deep_nesting_is_refused_before_use_and_fast() -> None:
     limits = JsonLimits()
     for payload in (
