@@ -54,8 +54,11 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import string
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Any, ClassVar, TypeVar
 
 from framework.core.registry import Registry
@@ -68,6 +71,9 @@ DECISION_PROTOCOL = 2
 EMOTIONS: tuple[str, ...] = ("angry", "disgust", "fear", "happy", "sad", "surprise", "neutral")
 GAZE_DIRECTIONS: tuple[str, ...] = ("contact", "down", "up", "left", "right", "diagonal")
 GAZE_STRATEGIES: tuple[str, ...] = ("human", "stare", "random")
+#: Bounds of perception-event fields (checked when events are decoded: :meth:`Event.value_problem`).
+MAX_FACE_ID = 2**31 - 1
+MAX_EVENT_SECONDS = 86_400.0
 
 
 class EventError(ValueError):
@@ -96,6 +102,12 @@ class Event:
     #: event log records them only when asked to (``Message.to_dict(timings=True)``) and
     #: same-seed logs stay byte-identical.
     WALL_CLOCK: ClassVar[frozenset[str]] = frozenset()
+    #: Enumerated fields: name -> the values allowed. With :attr:`RANGES`, checked whenever an
+    #: event is decoded (:meth:`from_dict`: envelopes from a network, logs), so that e.g. a
+    #: gaze sample with an unknown direction is dropped as a decode error, never counted.
+    CHOICES: ClassVar[Mapping[str, tuple[str, ...]]] = MappingProxyType({})
+    #: Number fields: name -> (lowest, highest) finite value allowed, both included.
+    RANGES: ClassVar[Mapping[str, tuple[float, float]]] = MappingProxyType({})
 
     @property
     def topic(self) -> str:
@@ -121,9 +133,29 @@ class Event:
         if unknown:
             raise EventError(f"{cls.__name__}: unknown fields {sorted(unknown)}")
         try:
-            return cls(**data)
+            ev = cls(**data)
         except TypeError as exc:
             raise EventError(f"{cls.__name__}: {exc}") from None
+        problem = ev.value_problem()
+        if problem is not None:
+            raise EventError(f"{cls.__name__}: {problem}")
+        return ev
+
+    def value_problem(self) -> str | None:
+        """Why a field is not one of its :attr:`CHOICES` or outside its :attr:`RANGES`, or None."""
+        for name, allowed in self.CHOICES.items():
+            v = getattr(self, name)
+            if not isinstance(v, str) or v not in allowed:
+                return f"{name} must be one of {', '.join(allowed)}, not {repr(v)[:40]}"
+        for name, (lo, hi) in self.RANGES.items():
+            v = getattr(self, name)
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, int | float)
+                or not (math.isfinite(v) and lo <= v <= hi)
+            ):
+                return f"{name} must be a number in [{lo:g}, {hi:g}], not {repr(v)[:40]}"
+        return None
 
 
 def event(cls: type[E]) -> type[E]:
@@ -142,6 +174,7 @@ def event_types() -> dict[str, type[Event]]:
 @dataclass(frozen=True, slots=True)
 class FaceFound(Event):
     TOPIC: ClassVar[str] = "perception/{source}/face_found"
+    RANGES = MappingProxyType({"face_id": (0, MAX_FACE_ID)})
     source: str = "sim"
     face_id: int = 0
 
@@ -150,6 +183,7 @@ class FaceFound(Event):
 @dataclass(frozen=True, slots=True)
 class FaceLost(Event):
     TOPIC: ClassVar[str] = "perception/{source}/face_lost"
+    RANGES = MappingProxyType({"face_id": (0, MAX_FACE_ID)})
     source: str = "sim"
     face_id: int = 0
 
@@ -160,6 +194,15 @@ class FacePosition(Event):
     """Face centre in normalised image coordinates (0..1, origin top-left) and its size."""
 
     TOPIC: ClassVar[str] = "perception/{source}/face_position"
+    RANGES = MappingProxyType(
+        {
+            "face_id": (0, MAX_FACE_ID),
+            "x": (0.0, 1.0),
+            "y": (0.0, 1.0),
+            "width": (0.0, 1.0),
+            "height": (0.0, 1.0),
+        }
+    )
     source: str = "sim"
     face_id: int = 0
     x: float = 0.5
@@ -174,6 +217,7 @@ class GazeSample(Event):
     """One gaze-direction sample; ``direction`` is one of :data:`GAZE_DIRECTIONS`."""
 
     TOPIC: ClassVar[str] = "perception/{source}/gaze"
+    CHOICES = MappingProxyType({"direction": GAZE_DIRECTIONS})
     source: str = "sim"
     direction: str = "contact"
 
@@ -184,6 +228,8 @@ class EmotionSample(Event):
     """One emotion-recognition sample; ``emotion`` is one of :data:`EMOTIONS`."""
 
     TOPIC: ClassVar[str] = "perception/{source}/emotion"
+    CHOICES = MappingProxyType({"emotion": EMOTIONS})
+    RANGES = MappingProxyType({"confidence": (0.0, 1.0)})
     source: str = "sim"
     emotion: str = "neutral"
     confidence: float = 1.0
@@ -200,6 +246,7 @@ class SpeechStarted(Event):
 @dataclass(frozen=True, slots=True)
 class SpeechEnded(Event):
     TOPIC: ClassVar[str] = "perception/{source}/speech_ended"
+    RANGES = MappingProxyType({"duration": (0.0, MAX_EVENT_SECONDS)})
     source: str = "sim"
     duration: float = 0.0
     text: str = ""
@@ -219,6 +266,7 @@ class SilenceDetected(Event):
     """The user has been silent for ``duration`` seconds: the answer is over."""
 
     TOPIC: ClassVar[str] = "perception/{source}/silence"
+    RANGES = MappingProxyType({"duration": (0.0, MAX_EVENT_SECONDS)})
     source: str = "sim"
     duration: float = 0.0
 

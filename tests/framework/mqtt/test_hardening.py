@@ -10,6 +10,7 @@ import asyncio
 import json
 import logging
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -26,7 +27,9 @@ from framework.core.errors import ConfigError
 from framework.core.events import (
     DecisionReply,
     DecisionRequest,
+    EmotionSample,
     EventError,
+    FacePosition,
     GazeSample,
     JsonLimits,
     LogMessage,
@@ -366,6 +369,26 @@ def test_deep_nesting_is_refused_before_use_and_fast() -> None:
         assert time.perf_counter() - t0 < 20.0  # bounded (measured: well under 10 ms each)
     ok = envelope(GazeSample(direction="left"))
     assert Message.from_json(ok, limits).event == GazeSample(direction="left")
+
+
+@pytest.mark.parametrize(
+    "ev,fragment",
+    [
+        (GazeSample(direction="INJECTED"), "direction must be one of contact,"),
+        (EmotionSample(emotion="rage"), "emotion must be one of angry,"),
+        (EmotionSample(confidence=float("nan")), "confidence must be a number in [0, 1]"),
+        (EmotionSample(confidence=-0.5), "confidence must be a number in [0, 1]"),
+        (FacePosition(x=3.0), "x must be a number in [0, 1]"),
+        (FacePosition(width="wide"), "width must be a number"),  # type: ignore[arg-type]
+        (SilenceDetected(duration=-1.0), "duration must be a number in [0, 86400]"),
+    ],
+)
+def test_perception_values_are_checked_when_decoded(ev: Any, fragment: str) -> None:
+    """Before: a well-formed GazeSample with direction 'INJECTED' was accepted and logged."""
+    with pytest.raises(EventError, match=re.escape(fragment)):
+        Message.from_json(envelope(ev), JsonLimits())
+    good = type(ev)()
+    assert Message.from_json(envelope(good), JsonLimits()).event == good
 
 
 def test_client_ids_are_safe_topic_levels() -> None:
@@ -708,12 +731,22 @@ def test_events_injected_on_a_robots_topics_are_dropped(broker: Broker) -> None:
             await attacker.publish(
                 "hri/decision/reply/robot-y", envelope(DecisionReply(client="robot-y")), qos=1
             )
+            # well-formed envelopes on the right topic, with values no camera produces
+            await attacker.publish(on, envelope(GazeSample(source="camera", direction="INJECTED")), qos=1)
+            emotion_on = "hri/perception/camera/emotion"
+            for bad in (
+                EmotionSample(source="camera", emotion="rage"),
+                EmotionSample(source="camera", confidence=7.0),
+            ):
+                await attacker.publish(emotion_on, envelope(bad), qos=1)
             await attacker.publish(on, envelope(GazeSample(source="camera", direction="left")), qos=1)
             await wait_until(lambda: len(seen) >= 1)
             await asyncio.sleep(0.3)
         got = [m.event for m in (seen.get_nowait() for _ in range(len(seen))) if m is not None]
         assert got == [GazeSample(source="camera", direction="left")]
-        assert bus.transport.stats()["rejected"] == 3  # type: ignore[attr-defined]  # the rest: not subscribed
+        stats = bus.transport.stats()  # type: ignore[attr-defined]
+        assert stats["rejected"] == 3  # the rest: not subscribed
+        assert stats["decode_errors"] == 3  # the invalid values: dropped and counted
         await bus.stop()
 
     wall(main())
