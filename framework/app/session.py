@@ -43,6 +43,7 @@ import contextlib
 import functools
 import logging
 import random
+import signal
 import time
 from collections import deque
 from collections.abc import Callable
@@ -161,6 +162,8 @@ class SessionResult:
     talks: list[TalkResult]
     outcomes: list[TalkOutcome] = field(default_factory=list)
     interrupted: bool = False
+    #: The stop signal that interrupted the run (``signal.SIGINT`` or ``SIGTERM``; 0 if none).
+    interrupted_by: int = 0
     log: Path | None = None
     events_logged: int = 0
     wall_s: float = 0.0
@@ -308,6 +311,7 @@ class Session:
     def __init__(self, config: SessionConfig) -> None:
         self.config = config
         self.interrupted = False
+        self.interrupted_by = 0
         self.results: deque[TalkResult] = deque(maxlen=KEEP_TALKS)
         self.outcomes: list[TalkOutcome] = []
         self.gaze_strategies: list[str] = []
@@ -374,8 +378,9 @@ class Session:
         t0 = time.perf_counter()
         try:
             clock.run(self._main(script, clock))
-        except KeyboardInterrupt:  # a second Ctrl-C, or one before the handler was installed
+        except KeyboardInterrupt as exc:  # a second Ctrl-C, or one before the handler was installed
             self.interrupted = True
+            self.interrupted_by = self.interrupted_by or int(getattr(exc, "signum", signal.SIGINT))
         finally:
             if self.writer is not None:
                 self.writer.close()
@@ -383,6 +388,7 @@ class Session:
             talks=list(self.results),
             outcomes=list(self.outcomes),
             interrupted=self.interrupted,
+            interrupted_by=self.interrupted_by if self.interrupted else 0,
             log=cfg.log,
             events_logged=self.writer.count if self.writer else 0,
             wall_s=time.perf_counter() - t0,
@@ -399,6 +405,7 @@ class Session:
 
     def _on_signal(self, signum: int) -> None:
         self.interrupted = True  # the handlers are gone: a second Ctrl-C interrupts hard
+        self.interrupted_by = signum
         if self.cast is not None:  # the robot stops speaking first; the run waits for it at the end
             loop = asyncio.get_running_loop()
             self._robot_stop = loop.create_task(self.cast.robot.stop(), name="robot-stop")

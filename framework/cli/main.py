@@ -3,7 +3,8 @@
 Every sub-command is a module in this package exposing ``register(subparsers)``, which adds
 its parser and sets ``func`` (a callable taking the parsed arguments and returning an exit
 code). User errors (:class:`~framework.core.errors.HriError`) print as one-line messages with a
-non-zero exit; Ctrl-C exits 130, SIGTERM 143; an unexpected failure prints a short internal-error line
+non-zero exit; Ctrl-C exits 130, SIGTERM 143 (the services, `hri serve decision` and `hri robot
+serve`, stop cleanly and exit 0); an unexpected failure prints a short internal-error line
 (``--debug`` shows the traceback).
 """
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 from pathlib import Path
 from typing import Any
@@ -126,12 +127,18 @@ def perceive(args: argparse.Namespace) -> int:
                 source, max_frames=args.max_frames, realtime=args.realtime or args.camera is not None
             )
         )
-        stop = on_stop_signal(asyncio.get_running_loop(), lambda signum: task.cancel())
+        signals: list[int] = []
+
+        def on_signal(signum: int) -> None:
+            signals.append(signum)
+            task.cancel()
+
+        stop = on_stop_signal(asyncio.get_running_loop(), on_signal)
         try:
             with stop:
                 await task
         except asyncio.CancelledError:
-            result["interrupted"] = True
+            result["interrupted"] = 128 + (signals[0] if signals else signal.SIGINT)  # the exit code
             for ev in pipeline.finish():
                 await bus.publish(ev)
         finally:
@@ -152,4 +159,4 @@ def perceive(args: argparse.Namespace) -> int:
         f"{st['faces_lost']} lost, {st['positions']} position/gaze samples {st['gaze']}{extra}",
         file=sys.stderr if not args.quiet else sys.stdout,
     )
-    return 130 if result.get("interrupted") else 0
+    return int(result.get("interrupted") or 0)

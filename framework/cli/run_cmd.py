@@ -31,6 +31,7 @@ from framework.runtime.operator import AUTONOMY_LEVELS
 #: Where ``--console`` serves without an address (framework.runtime.console.config's default).
 CONSOLE_DEFAULT = "127.0.0.1:8765"
 
+#: The exit code of a run stopped by Ctrl-C (128 + SIGINT); SIGTERM gives 143 (128 + SIGTERM).
 EXIT_INTERRUPTED = 130
 
 
@@ -299,7 +300,7 @@ def run(args: argparse.Namespace) -> int:
         console.print(f"mean reward per decision, talk by talk: {curve}", soft_wrap=True)
     if result.interrupted:
         print(f"interrupted: {line}; log flushed" if result.log else f"interrupted: {line}", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return 128 + result.interrupted_by if result.interrupted_by else EXIT_INTERRUPTED
     if result.error is not None:  # the robot was lost: one line, the log says where it stopped
         print(f"error: {result.error} - {line}", file=sys.stderr)
         return 1

@@ -349,7 +349,9 @@ def test_decision_options_the_module_does_not_take_are_an_error(capsys: pytest.C
     assert "does not take option 'horizon'" in capsys.readouterr().err
 
 
-def test_ctrl_c_stops_cleanly_with_the_log_flushed(tmp_path: Path) -> None:
+@pytest.mark.parametrize("sig,code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_ctrl_c_stops_cleanly_with_the_log_flushed(tmp_path: Path, sig: int, code: int) -> None:
+    """Ctrl-C exits 130, SIGTERM 143 (128 + the signal; before: 130 for both)."""
     log = tmp_path / "interrupted.jsonl"
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(
@@ -383,13 +385,13 @@ def test_ctrl_c_stops_cleanly_with_the_log_flushed(tmp_path: Path) -> None:
                 break
             seen += line
         assert "robot   asks" in seen, seen
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(sig)
         out, err = proc.communicate(timeout=120)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    assert proc.returncode == 130, err
+    assert proc.returncode == code, err
     assert "interrupted" in err and "log flushed" in err and "Traceback" not in err
     messages = read_log(log)  # every line is complete and valid
     finished = of(messages, ActivityFinished)
