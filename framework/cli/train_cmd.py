@@ -95,12 +95,13 @@ def run(args: argparse.Namespace) -> int:
     meta = result.metadata
     if args.json:
         shown = {k: v for k, v in meta.items() if k not in ("transition", "level")}
+        shown["train_seconds"] = result.train_seconds
         print(json.dumps({"model": args.model, "out": str(args.out), **shown}, sort_keys=True))
         return 0
     console.print(
         f"{args.model}: trained on {meta['train_rows']} rows "
         f"({meta['outliers_removed']} outliers removed by {args.outliers}) "
-        f"in {meta['train_seconds']:.1f} s; held out {meta['test_rows']} rows of "
+        f"in {result.train_seconds:.1f} s; held out {meta['test_rows']} rows of "
         f"{meta['simulations']} simulations (split by simulation)"
     )
     if result.metrics is not None:

@@ -258,7 +258,7 @@ def train_unit(
         "model": model,
         "outliers": outliers,
         "metrics": res.metrics.to_dict(),
-        "train_seconds": float(res.metadata["train_seconds"]),
+        "train_seconds": float(res.train_seconds),
         "size_bytes": int(size),
         "train_rows": int(res.metadata["train_rows"]),
         "removed": int(res.metadata["outliers_removed"]),

@@ -53,6 +53,9 @@ class TrainingResult:
     metadata: dict[str, Any] = field(default_factory=dict)
     train_index: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     test_index: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    #: Wall seconds the fit took. Not in :attr:`metadata` (what the model file stores), so that
+    #: the same seed writes the same bytes; ``hri train`` prints it.
+    train_seconds: float = 0.0
 
 
 def split_dataset(
@@ -142,7 +145,6 @@ def train_model(
         "seed": seed,
         "outliers": outliers,
         "outliers_removed": filtered.removed,
-        "train_seconds": round(seconds, 3),
         "label_counts": ds.label_counts(),
         "metrics": metrics.to_dict() if metrics else None,
     }
@@ -159,4 +161,4 @@ def train_model(
             meta["level"] = LevelModel().fit(ds.subset(train_idx)).to_dict()
         except DatasetError:
             meta["level"] = None
-    return TrainingResult(estimator, metrics, meta, train_idx, test_idx)
+    return TrainingResult(estimator, metrics, meta, train_idx, test_idx, round(seconds, 3))

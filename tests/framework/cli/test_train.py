@@ -82,9 +82,8 @@ def test_train_json_with_outliers_is_reproducible(
         runs[-1].pop("out"), runs[-1].pop("train_seconds")
     assert runs[0] == runs[1]
     assert runs[0]["outliers_removed"] > 0
-    assert (tmp_path / "a.hrimodel").read_bytes().split(b"\n", 2)[2] == (
-        tmp_path / "b.hrimodel"
-    ).read_bytes().split(b"\n", 2)[2]
+    # the same seed, the same bytes: header included (before: metadata.train_seconds, wall time)
+    assert (tmp_path / "a.hrimodel").read_bytes() == (tmp_path / "b.hrimodel").read_bytes()
 
 
 def test_split_keeps_simulations_together(data_file: Path) -> None:
