@@ -8,6 +8,7 @@ Example (the paper's 36,000-sample base dataset)::
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import time
 from pathlib import Path
 from typing import Any
@@ -15,6 +16,16 @@ from typing import Any
 from framework.cli.console import make_console
 from framework.cli.options import parse_key_values
 from framework.core.errors import ConfigError
+
+
+def shipped_personas() -> list[str]:
+    """The personas in the simulator's persona folder (``simulator.behaviour.persona.PERSONA_DIR``),
+    found without importing the simulator (225 ms: ``hri --help`` would pay it)."""
+    spec = importlib.util.find_spec("simulator")
+    if spec is None or not spec.submodule_search_locations:
+        return []
+    folder = Path(next(iter(spec.submodule_search_locations))) / "personas"
+    return sorted(p.stem for p in folder.glob("*.yaml"))
 
 
 def register(subparsers: Any) -> None:
@@ -32,7 +43,7 @@ def register(subparsers: Any) -> None:
         "--persona",
         default="talkative",
         metavar="NAME",
-        help="persona name (talkative, reserved, anxious) or a persona .yaml file",
+        help=f"persona name ({', '.join(shipped_personas())}) or a persona .yaml file",
     )
     p.add_argument("--out", type=Path, required=True, metavar="FILE", help="CSV file to write")
     p.add_argument("--seed", type=int, default=0, help="seed of the whole run (default 0)")

@@ -77,7 +77,12 @@ MAX_EVENT_SECONDS = 86_400.0
 
 
 class EventError(ValueError):
-    """An envelope or payload that does not match the event contract."""
+    """An envelope or payload that does not match the event contract; ``col`` is the column
+    (1-based) of a JSON syntax error, where there is one."""
+
+    def __init__(self, message: str, *, col: int | None = None) -> None:
+        super().__init__(message)
+        self.col = col
 
 
 #: Every event type by name; third-party packages add theirs with ``@event`` in a module named by
@@ -621,7 +626,9 @@ class Message:
             d = json.loads(text)
         except RecursionError:
             raise EventError("not JSON: nested too deeply") from None
-        except (ValueError, UnicodeDecodeError) as exc:  # JSONDecodeError, int digit limit
+        except json.JSONDecodeError as exc:
+            raise EventError(f"not JSON ({exc.msg})", col=exc.colno) from None
+        except (ValueError, UnicodeDecodeError) as exc:  # the int digit limit, bytes that are not UTF-8
             raise EventError(f"not JSON: {exc}") from None
         if limits is not None:
             problem = json_shape_problem(d, limits)

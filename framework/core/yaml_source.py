@@ -14,6 +14,7 @@ Every YAML file the project reads (activity scripts, personas, configs) goes thr
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -40,6 +41,24 @@ _PLAIN_TAGS = {
     "tag:yaml.org,2002:seq",
     "tag:yaml.org,2002:timestamp",
 }
+
+
+# A number in exponent notation without a sign or dot where YAML 1.1 (PyYAML) needs one:
+# ``1.0e9`` and ``1e9`` are read as text, ``1.0e+9`` as a number.
+_YAML11_TEXT_NUMBER = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+")
+
+
+def yaml_number_hint(value: Any) -> str:
+    """`` (YAML reads 1.0e9 as text; write 1.0e+9)`` for a text value that looks like a number in
+    exponent notation (YAML 1.1 reads it as a string), else ``""``: appended to "not a number"
+    messages."""
+    if isinstance(value, str) and _YAML11_TEXT_NUMBER.fullmatch(value.strip()):
+        mantissa, _, exp = value.strip().lower().partition("e")
+        if "." not in mantissa:
+            mantissa += ".0"
+        sign = "" if exp.startswith(("-", "+")) else "+"
+        return f" (YAML reads {value.strip()} as text; write {mantissa}e{sign}{exp})"
+    return ""
 
 
 @dataclass

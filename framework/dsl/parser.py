@@ -18,7 +18,7 @@ from typing import Any
 
 from framework.core.errors import Problem, ValidationError
 from framework.core.registry import did_you_mean
-from framework.core.yaml_source import LoadedYaml, PathKey, load_yaml
+from framework.core.yaml_source import LoadedYaml, PathKey, load_yaml, yaml_number_hint
 from framework.dsl.conditions import Expression, ExpressionError
 from framework.dsl.grammar import (
     ACTIVITY_KEYS,
@@ -496,7 +496,10 @@ class _FileParser:
             return default
         v = raw[key]
         if isinstance(v, bool) or not isinstance(v, int | float):
-            self.err((*p, key), f"'{key}' must be a number of seconds, got {type_name(v)} {v!r}")
+            self.err(
+                (*p, key),
+                f"'{key}' must be a number of seconds, got {type_name(v)} {v!r}{yaml_number_hint(v)}",
+            )
             return default
         if (positive and v <= 0) or v < 0 or v > MAX_TIMEOUT_S:
             self.err(
@@ -685,7 +688,8 @@ class _FileParser:
         display = str(target)
         step = IncludeStep(loc=loc, target=rel, resolved=str(target.resolve()))
         if not target.is_file():
-            self.err(vp, f"cannot include '{rel}': no such file ({display})")
+            what = "not a regular file" if target.exists() else "no such file"
+            self.err(vp, f"cannot include '{rel}': {what} ({display})")
             return step
         if target.suffix.lower() not in SCRIPT_SUFFIXES:  # never read (and echo) a file that is no script
             self.err(

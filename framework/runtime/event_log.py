@@ -113,6 +113,11 @@ class EventLogWriter:
         self.close()
 
 
+def _where(path: Path, lineno: int, exc: EventError) -> str:
+    """``FILE:LINE`` of a broken log line, ``FILE:LINE:COL`` for a JSON syntax error."""
+    return f"{path}:{lineno}:{exc.col}" if exc.col else f"{path}:{lineno}"
+
+
 def iter_log(path: Path | str) -> Iterator[tuple[int, Message]]:
     """``(line_number, message)`` for every line of a log; raises :class:`EventLogError` on the
     first broken line (use :func:`read_log` to collect several problems)."""
@@ -128,7 +133,7 @@ def iter_log(path: Path | str) -> Iterator[tuple[int, Message]]:
             try:
                 yield lineno, Message.from_json(line)
             except EventError as exc:
-                raise EventLogError([f"{p}:{lineno}: {exc}"]) from None
+                raise EventLogError([f"{_where(p, lineno, exc)}: {exc}"]) from None
 
 
 def read_log(path: Path | str) -> list[Message]:
@@ -149,7 +154,7 @@ def read_log(path: Path | str) -> list[Message]:
         try:
             messages.append(Message.from_json(line))
         except EventError as exc:
-            problems.append(f"{p}:{lineno}: {exc}")
+            problems.append(f"{_where(p, lineno, exc)}: {exc}")
             if len(problems) >= MAX_REPORTED_PROBLEMS:
                 problems.append(f"{p}: (more problems not shown)")
                 break

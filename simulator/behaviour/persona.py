@@ -37,7 +37,7 @@ import numpy as np
 
 from framework.core.errors import ConfigError, Problem, ValidationError
 from framework.core.events import EMOTIONS, GAZE_DIRECTIONS
-from framework.core.yaml_source import load_yaml
+from framework.core.yaml_source import load_yaml, yaml_number_hint
 from framework.interaction.expressive_state import GESTURE_STYLES, LEVELS, ExpressiveState
 
 PERSONA_DIR = Path(__file__).resolve().parent.parent / "personas"
@@ -453,7 +453,8 @@ def _concise(err: Any, msg: str) -> str:
         return f"at most {limit} items (got {len(err.instance)})"
     if err.validator == "maxLength":
         return f"at most {limit} characters (got {len(err.instance)})"
-    return msg if len(msg) <= 200 else msg[:200] + "..."
+    hint = yaml_number_hint(err.instance) if err.validator == "type" else ""
+    return (msg if len(msg) <= 200 else msg[:200] + "...") + hint
 
 
 def _non_finite(loaded: Any, data: Any, path: tuple[Any, ...] = ()) -> list[Problem]:

@@ -88,6 +88,26 @@ def test_absurd_persona_numbers_are_refused_up_front(tmp_path: Path, old: str, n
     one_clear_line(proc, str(p), where)
 
 
+def test_exponent_numbers_yaml_reads_as_text_get_a_hint(tmp_path: Path) -> None:
+    p = persona(tmp_path, ("  rate_hz: 2.0 ", "  rate_hz: 1.0e9 "))
+    with pytest.raises(ValidationError) as info:
+        load_persona_file(p)
+    assert "gaze/rate_hz: '1.0e9' is not of type 'number' (YAML reads 1.0e9 as text; write 1.0e+9)" in str(
+        info.value
+    ), info.value
+
+
+def test_generate_help_lists_every_shipped_persona() -> None:
+    from framework.cli.main import build_parser
+
+    help_text = " ".join(
+        build_parser()._subparsers._group_actions[0].choices["generate"].format_help().split()
+    )
+    shipped = sorted(f.stem for f in PERSONA_DIR.glob("*.yaml"))
+    assert len(shipped) >= 6
+    assert f"persona name ({', '.join(shipped)})" in help_text, help_text
+
+
 def test_lookahead_persona_fields_and_phrases_are_bounded(tmp_path: Path) -> None:
     inter = "".join(
         f"  - {{when: {{volume: high, pitch: low}}, score: 1, strength: {i}}}\n" for i in range(40)
@@ -262,6 +282,16 @@ def test_include_of_a_non_script_never_echoes_its_content(tmp_path: Path) -> Non
         err = one_clear_line(proc)
         assert "HUNTER2" not in err and "admin" not in err and "daemon" not in err, err
         assert len(err.splitlines()) == 1, err
+
+
+def test_include_of_something_that_is_not_a_regular_file(tmp_path: Path) -> None:
+    s = tmp_path / "s.yaml"
+    for target, what in (("/dev/zero", "not a regular file"), (str(tmp_path), "not a regular file")):
+        s.write_text(f"version: 1\nname: x\nsteps:\n  - include: {target}\n")
+        err = one_clear_line(hri("validate", str(s), timeout=60), f"cannot include '{target}': {what}")
+        assert "no such file" not in err, err
+    s.write_text("version: 1\nname: x\nsteps:\n  - include: nowhere.yaml\n")
+    one_clear_line(hri("validate", str(s), timeout=60), "cannot include 'nowhere.yaml': no such file")
 
 
 # ---------------------------------------------------------------------------------- file modes

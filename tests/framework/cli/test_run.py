@@ -185,10 +185,15 @@ def test_broken_log_is_reported_with_file_and_line(
     bad.write_text("\n".join(lines) + "\n", encoding="utf-8")
     with pytest.raises(EventLogError) as info:
         read_log(bad)
-    assert [p.split(": ")[0] for p in info.value.problems] == [f"{bad}:3", f"{bad}:7"]
+    col = 0
+    try:
+        json.loads(lines[2])
+    except json.JSONDecodeError as exc:  # FILE:LINE:COL like every other error
+        col = exc.colno
+    assert [p.split(": ")[0] for p in info.value.problems] == [f"{bad}:3:{col}", f"{bad}:7"]
     assert main(["replay", str(bad)]) == 2
     err = capsys.readouterr().err
-    assert f"{bad}:3: not JSON" in err and f"{bad}:7: unknown event type" in err
+    assert f"{bad}:3:{col}: not JSON (" in err and f"{bad}:7: unknown event type" in err
     assert "Traceback" not in err
 
 

@@ -502,4 +502,4 @@ def test_console_errors_on_the_command_line(
     broken = tmp_path / "broken.jsonl"
     broken.write_text('{"v": 1, "type": "LogMessage", "data": {}}\nnot json\n')
     assert main(["console", str(broken), "--bind", "127.0.0.1:0"]) != 0
-    assert f"{broken}:2: not JSON" in capsys.readouterr().err
+    assert f"{broken}:2:1: not JSON (Expecting value)" in capsys.readouterr().err
