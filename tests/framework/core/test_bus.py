@@ -330,7 +330,10 @@ def _example_value(f: dataclasses.Field[Any]) -> Any:
 @pytest.mark.parametrize("name", sorted(event_types()))
 def test_json_round_trip_of_every_event_type(name: str) -> None:
     cls = event_types()[name]
-    for ev in (cls(), cls(**{f.name: _example_value(f) for f in dataclasses.fields(cls)})):
+    example = {f.name: _example_value(f) for f in dataclasses.fields(cls)}
+    example.update({k: allowed[-1] for k, allowed in cls.CHOICES.items()})  # values in their domain
+    example.update({k: hi for k, (lo, hi) in cls.RANGES.items() if not lo <= example[k] <= hi})
+    for ev in (cls(), cls(**example)):
         m = Message(topic=ev.topic, event=ev, time=12.345678, seq=7, origin="robot-1")
         text = m.to_json(timings=True)  # every field, wall-clock measurements too
         back = Message.from_json(text)
