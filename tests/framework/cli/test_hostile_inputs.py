@@ -15,6 +15,7 @@ import pytest
 
 from framework.core.errors import DatasetError, ValidationError
 from simulator.behaviour.persona import PERSONA_DIR, load_persona_file
+from simulator.expert_system.language import parse_rules
 from tests.support.paths import INTERVIEW, REPO_ROOT
 
 SCRIPT = str(INTERVIEW)
@@ -85,6 +86,26 @@ def test_absurd_persona_numbers_are_refused_up_front(tmp_path: Path, old: str, n
     assert any(str(pr).startswith(f"{p}:") and where in str(pr) for pr in info.value.problems), info.value
     proc = hri("run", SCRIPT, "--persona", str(p), "--decision", "random", "-q", "--talks", "1", timeout=60)
     one_clear_line(proc, str(p), where)
+
+
+def test_exponent_numbers_yaml_reads_as_text_get_a_hint(tmp_path: Path) -> None:
+    p = persona(tmp_path, ("  rate_hz: 2.0 ", "  rate_hz: 1.0e9 "))
+    with pytest.raises(ValidationError) as info:
+        load_persona_file(p)
+    assert "gaze/rate_hz: '1.0e9' is not of type 'number' (YAML reads 1.0e9 as text; write 1.0e+9)" in str(
+        info.value
+    ), info.value
+
+
+def test_generate_help_lists_every_shipped_persona() -> None:
+    from framework.cli.main import build_parser
+
+    help_text = " ".join(
+        build_parser()._subparsers._group_actions[0].choices["generate"].format_help().split()
+    )
+    shipped = sorted(f.stem for f in PERSONA_DIR.glob("*.yaml"))
+    assert len(shipped) >= 6
+    assert f"persona name ({', '.join(shipped)})" in help_text, help_text
 
 
 def test_lookahead_persona_fields_and_phrases_are_bounded(tmp_path: Path) -> None:
@@ -174,6 +195,41 @@ def test_alternatives_spread_over_rules_are_counted(tmp_path: Path) -> None:
         parse_rules(text, "x.rules")
 
 
+TOKEN = "ghp_SUPERSECRETTOKEN1234567890"
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ("generate", "--sims", "1", "--rules", "{f}", "--out", "{out}"),
+        ("rules", "{f}", "--plain"),
+        ("explain", "--sim", "0", "--round", "1", "--rules", "{f}"),
+    ],
+)
+def test_rule_errors_never_echo_a_file_that_is_not_a_rule_file(tmp_path: Path, argv: tuple[str, ...]) -> None:
+    f = tmp_path / "token.txt"
+    f.write_text(f"{TOKEN}\n")
+    out = tmp_path / "z.csv"
+    proc = hri(*(a.format(f=f, out=out) for a in argv), timeout=60)
+    err = one_clear_line(proc, f"{f}:1:1: not a rule file")
+    assert TOKEN not in err and "ghp" not in err, err
+    assert len(err.splitlines()) == 1, err
+
+
+def test_rule_errors_show_only_short_printable_words() -> None:
+    long_word = "ghp_" + "A" * 36  # inside a real rule file: described, not repeated
+    for text in (
+        f"# rules\nrule a priority 10:\n  all(sample) then {long_word}\n",
+        f"rule a priority 10: all({long_word}) then label bad\n",
+        f"rule a priority 10: all(sample & {long_word} > 1) then label bad\n",
+    ):
+        with pytest.raises(ValidationError) as info:
+            parse_rules(text, "x.rules")
+        assert long_word not in str(info.value) and "40-character word" in str(info.value), info.value
+    with pytest.raises(ValidationError, match="found 'shout'"):  # a short word is still shown
+        parse_rules("rule a priority 10: all(sample) then shout x\n", "x.rules")
+
+
 # ---------------------------------------------------------------------------------- datasets
 def _dataset(tmp_path: Path) -> tuple[Path, list[str]]:
     from framework.learning.dataset import write_dataset
@@ -226,6 +282,16 @@ def test_include_of_a_non_script_never_echoes_its_content(tmp_path: Path) -> Non
         err = one_clear_line(proc)
         assert "HUNTER2" not in err and "admin" not in err and "daemon" not in err, err
         assert len(err.splitlines()) == 1, err
+
+
+def test_include_of_something_that_is_not_a_regular_file(tmp_path: Path) -> None:
+    s = tmp_path / "s.yaml"
+    for target, what in (("/dev/zero", "not a regular file"), (str(tmp_path), "not a regular file")):
+        s.write_text(f"version: 1\nname: x\nsteps:\n  - include: {target}\n")
+        err = one_clear_line(hri("validate", str(s), timeout=60), f"cannot include '{target}': {what}")
+        assert "no such file" not in err, err
+    s.write_text("version: 1\nname: x\nsteps:\n  - include: nowhere.yaml\n")
+    one_clear_line(hri("validate", str(s), timeout=60), "cannot include 'nowhere.yaml': no such file")
 
 
 # ---------------------------------------------------------------------------------- file modes

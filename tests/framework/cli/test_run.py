@@ -185,10 +185,15 @@ def test_broken_log_is_reported_with_file_and_line(
     bad.write_text("\n".join(lines) + "\n", encoding="utf-8")
     with pytest.raises(EventLogError) as info:
         read_log(bad)
-    assert [p.split(": ")[0] for p in info.value.problems] == [f"{bad}:3", f"{bad}:7"]
+    col = 0
+    try:
+        json.loads(lines[2])
+    except json.JSONDecodeError as exc:  # FILE:LINE:COL like every other error
+        col = exc.colno
+    assert [p.split(": ")[0] for p in info.value.problems] == [f"{bad}:3:{col}", f"{bad}:7"]
     assert main(["replay", str(bad)]) == 2
     err = capsys.readouterr().err
-    assert f"{bad}:3: not JSON" in err and f"{bad}:7: unknown event type" in err
+    assert f"{bad}:3:{col}: not JSON (" in err and f"{bad}:7: unknown event type" in err
     assert "Traceback" not in err
 
 
@@ -349,7 +354,9 @@ def test_decision_options_the_module_does_not_take_are_an_error(capsys: pytest.C
     assert "does not take option 'horizon'" in capsys.readouterr().err
 
 
-def test_ctrl_c_stops_cleanly_with_the_log_flushed(tmp_path: Path) -> None:
+@pytest.mark.parametrize("sig,code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_ctrl_c_stops_cleanly_with_the_log_flushed(tmp_path: Path, sig: int, code: int) -> None:
+    """Ctrl-C exits 130, SIGTERM 143 (128 + the signal; before: 130 for both)."""
     log = tmp_path / "interrupted.jsonl"
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(
@@ -383,13 +390,13 @@ def test_ctrl_c_stops_cleanly_with_the_log_flushed(tmp_path: Path) -> None:
                 break
             seen += line
         assert "robot   asks" in seen, seen
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(sig)
         out, err = proc.communicate(timeout=120)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    assert proc.returncode == 130, err
+    assert proc.returncode == code, err
     assert "interrupted" in err and "log flushed" in err and "Traceback" not in err
     messages = read_log(log)  # every line is complete and valid
     finished = of(messages, ActivityFinished)
