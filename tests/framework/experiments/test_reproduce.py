@@ -28,9 +28,12 @@ from framework.experiments.claims import EXPECTED_CLAIMS, VERDICTS
 from framework.experiments.experiment import EXPERIMENTS, NAMES, get, load_raw
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+#: two `hri reproduce --quick` runs (about 1.5 min on an idle 2-core machine) in the module fixture:
+#: the bounds only catch a hang, generous enough for a machine loaded several times over
+pytestmark = pytest.mark.timeout(2400)
 
 
-def _hri(*args: str, timeout: float = 240) -> tuple[subprocess.CompletedProcess[str], float]:
+def _hri(*args: str, timeout: float = 1200) -> tuple[subprocess.CompletedProcess[str], float]:
     t0 = time.perf_counter()
     proc = subprocess.run(
         [sys.executable, "-m", "framework.cli.main", *args], capture_output=True, text=True, timeout=timeout
