@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from framework.cli.options import TRUST_HELP
+from framework.cli.options import TRUST_HELP, warn_if_pickle
 from framework.core.errors import ConfigError
 
 
@@ -38,12 +38,6 @@ def run(args: argparse.Namespace) -> int:
     if args.out.resolve() == args.model.resolve():
         raise ConfigError("hri convert-model: --out must be a new file, not OLD itself")
     out = convert_model(args.model, args.out, trust=args.trust_model)
-    fmt = read_header(out)["payload_format"]
-    print(f"wrote {out} ({fmt})", file=sys.stderr)
-    if fmt == "joblib":
-        print(
-            f"warning: {out} is still a pickle (the model's state is not plain data); it loads only "
-            "with --trust-model",
-            file=sys.stderr,
-        )
+    print(f"wrote {out} ({read_header(out)['payload_format']})", file=sys.stderr)
+    warn_if_pickle(out)
     return 0

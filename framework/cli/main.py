@@ -17,7 +17,7 @@ import sys
 from collections.abc import Sequence
 
 from framework import __version__
-from framework.core.errors import HriError
+from framework.core.errors import HriError, PickledModelRefused
 from framework.core.signals import Interrupted, stop_signals_raise
 
 #: Sub-command modules, in the order ``hri --help`` lists them.
@@ -106,7 +106,8 @@ def _main(argv: Sequence[str] | None) -> int:
     try:
         return int(args.func(args) or 0)
     except HriError as exc:
-        print(f"error: {exc}" if "\n" not in str(exc) else str(exc), file=sys.stderr)
+        text = error_text(exc)
+        print(f"error: {text}" if "\n" not in text else text, file=sys.stderr)
         return exc.exit_code
     except BrokenPipeError:
         return 0
@@ -118,6 +119,18 @@ def _main(argv: Sequence[str] | None) -> int:
             file=sys.stderr,
         )
         return 1
+
+
+def error_text(exc: HriError) -> str:
+    """A library error as the command line says it: where the library says how to do something
+    in its own terms (``trust=True``), the command line names its command and flags."""
+    if isinstance(exc, PickledModelRefused):
+        return (
+            f"{exc.path}: {exc.what}; {exc.RISK}. If you made this file yourself: hri convert-model "
+            f"{exc.path} --out NEW.hrimodel --trust-model (or re-train it with 'hri train'); or load "
+            "it as it is with --trust-model"
+        )
+    return str(exc)
 
 
 def console() -> None:

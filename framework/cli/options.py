@@ -5,7 +5,9 @@ from __future__ import annotations
 import json
 import os
 import re
+import sys
 from collections.abc import Iterable, Mapping
+from pathlib import Path
 from typing import Any
 
 from framework.core.errors import ConfigError
@@ -16,6 +18,19 @@ TRUST_HELP = (
     "load a pickled model file (old format, or a plugin model that is not plain data); "
     "this file can run arbitrary code: only for files you made"
 )
+
+
+def warn_if_pickle(path: Path) -> None:
+    """Say on stderr that the model file just written at ``path`` loads only with --trust-model
+    when its model had to be saved as a pickle (a plug-in model whose state is not plain data)."""
+    from framework.learning.user_models.files import read_header  # joblib: 'hri --help' stays fast
+
+    if read_header(path)["payload_format"] == "joblib":
+        print(
+            f"warning: {path} is a pickle (the model's state is not plain data); it loads only "
+            "with --trust-model",
+            file=sys.stderr,
+        )
 
 
 def parse_key_values(items: Iterable[str], flag: str) -> dict[str, Any]:

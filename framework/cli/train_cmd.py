@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from framework.cli.console import make_console
-from framework.cli.options import parse_key_values
+from framework.cli.options import parse_key_values, warn_if_pickle
 from framework.core.errors import ConfigError
 from framework.core.registry import USER_MODELS_GROUP, entry_point_names
 
@@ -92,6 +92,7 @@ def run(args: argparse.Namespace) -> int:
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"cannot train {args.model!r} with {params}: {exc}") from None
     save_model(result.model, args.out, result.metadata)
+    warn_if_pickle(args.out)
     meta = result.metadata
     if args.json:
         shown = {k: v for k, v in meta.items() if k not in ("transition", "level")}

@@ -46,6 +46,28 @@ class ModelFileError(HriError):
     """A model file that cannot be loaded (corrupt, wrong schema version, not a model)."""
 
 
+class PickledModelRefused(ModelFileError):
+    """A pickled model file loaded without ``trust=True``: ``path`` and ``what`` it is, for a
+    front end to say how to load or convert it in its own terms (the command line names its
+    flags)."""
+
+    #: Why a pickle is refused (the part of the message every front end shares).
+    RISK = "loading a pickle can run arbitrary code, so it is refused"
+
+    def __init__(self, path: str, version: int) -> None:
+        self.path = path
+        self.what = (
+            "an old (format 1) pickled model file"
+            if version == 1
+            else "a pickled model file (a plugin model whose state is not plain data)"
+        )
+        super().__init__(
+            f"{path}: {self.what}; {self.RISK}. If you made this file yourself: load it with "
+            "trust=True, or convert it to a data-only model file once (convert_model with "
+            "trust=True) or re-train it"
+        )
+
+
 class DatasetError(HriError):
     """A dataset file that cannot be used (missing columns, wrong types, empty)."""
 

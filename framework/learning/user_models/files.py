@@ -48,7 +48,7 @@ from typing import Any
 import joblib
 import numpy as np
 
-from framework.core.errors import ModelFileError
+from framework.core.errors import ModelFileError, PickledModelRefused
 from framework.core.files import atomic_write
 from framework.interaction.features import FEATURE_SCHEMA_VERSION, LABELS, MODEL_INPUT_NAMES
 from framework.learning.user_models.base import USER_MODELS, UserModel, checked_proba
@@ -104,7 +104,7 @@ def _payload(model: UserModel, path: Path) -> tuple[str, bytes]:
             return fmt, encode_model(model)
         except NotData as exc:
             log.warning(
-                "%s: %s holds %s; saving it as a pickle, which loads only with --trust-model "
+                "%s: %s holds %s; saving it as a pickle, which loads only when trusted (trust=True) "
                 "(give the model plain-data state, or _state/_from_state)",
                 path,
                 type(model).__name__,
@@ -198,20 +198,6 @@ def _read(path: Path, *, payload: bool = True) -> tuple[int, dict[str, Any], byt
     return version, header, body
 
 
-def pickle_refusal(path: Path, version: int) -> str:
-    """The one line that says why a pickled model file is refused and how to convert it."""
-    what = (
-        "an old (format 1) pickled model file"
-        if version == 1
-        else "a pickled model file (a plugin model whose state is not plain data)"
-    )
-    return (
-        f"{path}: {what}; loading a pickle can run arbitrary code, so it is refused. If you made "
-        f"this file yourself: hri convert-model {path} --out NEW.hrimodel --trust-model (or re-train "
-        "it with 'hri train'); or load it as it is with --trust-model"
-    )
-
-
 def load_model(path: str | Path, *, trust: bool = False) -> LoadedModel:
     """Read a model file written by :func:`save_model` (see the module docs on safety).
 
@@ -242,7 +228,7 @@ def load_model(path: str | Path, *, trust: bool = False) -> LoadedModel:
             f"({', '.join(dict.fromkeys(known))})"
         )
     if fmt == "joblib" and not trust:
-        raise ModelFileError(pickle_refusal(path, version))
+        raise PickledModelRefused(str(path), version)
     intact = (
         len(payload) == header["payload_size"]
         and hashlib.sha256(payload).hexdigest() == header["payload_sha256"]

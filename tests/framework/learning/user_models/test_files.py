@@ -172,7 +172,9 @@ def test_old_pickle_is_refused_with_how_to_convert(tmp_path: Path) -> None:
     msg = str(info.value)
     assert "\n" not in msg and msg.startswith(f"{path}: an old (format 1) pickled model file")
     assert "can run arbitrary code" in msg
-    assert f"hri convert-model {path} --out NEW.hrimodel --trust-model" in msg
+    # the library says it in its own terms; the command line names its flags (below)
+    assert "load it with trust=True" in msg and "convert_model with trust=True" in msg
+    assert "--" not in msg and "hri " not in msg
     trusted = load_model(path, trust=True)
     assert np.array_equal(trusted.model.predict_proba(X), model.predict_proba(X))
     new = convert_model(path, tmp_path / "new.hrimodel", trust=True)
@@ -264,6 +266,32 @@ def test_probe_pickles_are_live(variant: str, tmp_path: Path) -> None:
     assert canary.exists()
 
 
+def test_library_errors_name_no_cli_flag(tmp_path: Path) -> None:
+    """What loading a model file says is in library terms (``trust=True``); the command line adds
+    its flags (test_cli_refuses_old_pickles_in_one_line)."""
+    from framework.core.errors import PickledModelRefused
+
+    header, _ = _split(save_model(_fitted("dt"), tmp_path / "p.hrimodel"))
+    buf = io.BytesIO()
+    joblib.dump(_fitted("dt"), buf)
+    pickled = zlib.compress(buf.getvalue(), 6)
+    bad = {
+        "old pickle": _old_pickle_file(_fitted("dt"), tmp_path / "old.hrimodel"),
+        "plugin pickle": _write(
+            tmp_path / "plugin.hrimodel", {**header, "payload_format": "joblib"}, pickled
+        ),
+        "missing": tmp_path / "missing.hrimodel",
+        "not a model": tmp_path / "text.hrimodel",
+    }
+    bad["not a model"].write_text("hello\n")
+    for what, path in bad.items():
+        with pytest.raises(ModelFileError) as info:
+            load_model(path)
+        assert "--" not in str(info.value) and "hri convert-model" not in str(info.value), what
+        if "pickle" in what:
+            assert isinstance(info.value, PickledModelRefused) and "trust=True" in str(info.value)
+
+
 def test_cli_refuses_old_pickles_in_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     from framework.cli.main import main
 
@@ -272,6 +300,8 @@ def test_cli_refuses_old_pickles_in_one_line(tmp_path: Path, capsys: pytest.Capt
     assert main(["run", script, "--model", str(path), "-q"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith(f"error: {path}: an old (format 1) pickled model file")
+    assert f"hri convert-model {path} --out NEW.hrimodel --trust-model" in err[0]
+    assert err[0].endswith("or load it as it is with --trust-model") and "trust=True" not in err[0]
     assert main(["convert-model", str(path), "--out", str(tmp_path / "new.hrimodel")]) == 2
     assert "--trust-model" in capsys.readouterr().err
     assert main(["convert-model", str(path), "--out", str(tmp_path / "new.hrimodel"), "--trust-model"]) == 0

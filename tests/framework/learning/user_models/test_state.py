@@ -371,11 +371,27 @@ def test_plugin_models_are_data_when_they_can_be(
     assert _bits(load_model(path).model.predict_proba(X)) == _bits(prior.predict_proba(X))
     with caplog.at_level(logging.WARNING):
         opaque = save_model(_OpaqueModel().fit(X, y), tmp_path / "opaque.hrimodel")
-    assert "saving it as a pickle, which loads only with --trust-model" in caplog.text
+    assert "saving it as a pickle, which loads only when trusted (trust=True)" in caplog.text
+    assert "--trust-model" not in caplog.text  # the library names no flag; the command line does
     assert read_header(opaque)["payload_format"] == "joblib"
     with pytest.raises(ModelFileError, match="a pickled model file .*plugin model.*refused"):
         load_model(opaque)
     assert load_model(opaque, trust=True).model.name == "test_state_opaque"
+
+
+def test_hri_train_says_a_pickled_plugin_model_needs_the_trust_flag(
+    data: Any, tmp_path: Path, plugins: Any, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from framework.cli.main import main
+    from framework.learning.dataset import write_dataset
+
+    write_dataset(data, tmp_path / "d.csv")
+    for name, pickled in (("test_state_prior", False), ("test_state_opaque", True)):
+        out = tmp_path / f"{name}.hrimodel"
+        assert main(["train", "--data", str(tmp_path / "d.csv"), "--model", name, "--out", str(out)]) == 0
+        warned = f"warning: {out} is a pickle (the model's state is not plain data); it loads only with"
+        warned += " --trust-model"
+        assert (warned in " ".join(capsys.readouterr().err.split())) is pickled
 
 
 def test_work_sizing_parameters_are_bounded(data: Any, tmp_path: Path) -> None:
