@@ -15,8 +15,10 @@
   the wall clock. If the robot is lost mid-run (its connection dropped) the talk ends as
   ``cancelled``, a ``LogMessage`` at level ``error`` says in which talk and round, and
   :attr:`SessionResult.error` holds that one line;
-* the **decision module** - ``DECISION_MODULES.get(name)`` called with the subset of
-  ``{seed, bus, clock, person, **decision_options}`` its signature accepts;
+* the **decision module** - ``DECISION_MODULES.build(name, decision_options, provided=...)``
+  (:func:`make_decision_module`), the run providing ``seed``, ``bus``, ``clock``, ``person``
+  and the default model to the modules that declare them; it is built
+  before anything runs, so a bad option fails first;
 * the **subscribers** - the live transcript (unless ``transcript=False``) and the JSON Lines
   event log (``log``);
 * the **operator console** (``operator_console``, ``hri run --console``): a web page showing
@@ -435,6 +437,17 @@ class Session:
         origin = "local" if cfg.broker is None else run_client_id(cfg)
         transport = make_transport(cfg.broker, origin)
         bus = self._bus = EventBus(clock, transport, origin=origin)
+        # built first (construction does no work): a bad decision option fails before anything
+        # runs or is logged
+        module = make_decision_module(
+            cfg.decision,
+            seed=cfg.seed,
+            bus=bus,
+            clock=clock,
+            person=cast.person,
+            options=cfg.decision_options,
+            reporter=cfg.reporter,
+        )
         if cfg.log is not None:
             self.writer = EventLogWriter(cfg.log, timings=cfg.log_timings)
             self.writer.attach(bus)
@@ -456,15 +469,7 @@ class Session:
             await cast.robot.setup(bus, clock)  # a robot that cannot be reached fails here, first
             robot = cast.robot
             robot.on_lost(self._on_robot_lost)
-            decision = make_decision_module(
-                cfg.decision,
-                seed=cfg.seed,
-                bus=bus,
-                clock=clock,
-                person=person,
-                options=cfg.decision_options,
-                reporter=cfg.reporter,
-            )
+            decision = module  # set up (and shut down) from here on
             t_setup = time.perf_counter()
             await decision.setup()
             self.setup_s = time.perf_counter() - t_setup

@@ -6,7 +6,8 @@ import json
 import os
 import re
 import sys
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -50,6 +51,28 @@ def parse_key_values(items: Iterable[str], flag: str) -> dict[str, Any]:
         except json.JSONDecodeError:
             out[key] = raw
     return out
+
+
+def name_flags(text: str, flags: Mapping[str, str]) -> str:
+    """A library message with the command-line flag named where it names an option the command
+    sets by that flag (``flags``: option name -> flag): ``option 'horizon'`` and `` horizon ``
+    become ``--horizon``."""
+    for name, flag in flags.items():
+        text = text.replace(f"option {name!r}", flag).replace(f" {name} ", f" {flag} ")
+    return text
+
+
+@contextmanager
+def errors_naming_flags(flags: Mapping[str, str]) -> Iterator[None]:
+    """A :class:`ConfigError` raised inside names ``flags`` instead of the options they set
+    (:func:`name_flags`)."""
+    try:
+        yield
+    except ConfigError as exc:
+        text = name_flags(str(exc), flags)
+        if text == str(exc):
+            raise
+        raise ConfigError(text) from None
 
 
 #: The environment variable a broker password may come from (instead of the command line).

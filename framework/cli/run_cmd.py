@@ -18,7 +18,13 @@ from typing import Any
 
 from framework.app.robots import SIMULATED, robot_scheme
 from framework.cli.console import make_console
-from framework.cli.options import TRUST_HELP, add_password_file_option, broker_from_args, parse_key_values
+from framework.cli.options import (
+    TRUST_HELP,
+    add_password_file_option,
+    broker_from_args,
+    errors_naming_flags,
+    parse_key_values,
+)
 from framework.cli.reporting import RichReporter
 from framework.core.clock import VirtualClock
 from framework.core.errors import ConfigError, HriError, ValidationError
@@ -215,16 +221,16 @@ def run(args: argparse.Namespace) -> int:
     from framework.app.session import Session, SessionConfig
 
     options: dict[str, Any] = parse_key_values(args.decision_option, "--decision-option")
-    if args.model is not None:
-        options["model"] = args.model
-    if args.trust_model:
-        options["trust"] = True
-    if args.horizon is not None:
-        if args.horizon < 1:
-            raise ConfigError(f"--horizon must be at least 1 (got {args.horizon})")
-        options["horizon"] = args.horizon
-    if args.adapt:
-        options["adapt"] = True
+    flags: dict[str, str] = {}  # the decision options set by a flag: errors name the flag
+    for name, flag, value in (
+        ("model", "--model", args.model),
+        ("trust", "--trust-model", True if args.trust_model else None),
+        ("horizon", "--horizon", args.horizon),
+        ("adapt", "--adapt", True if args.adapt else None),
+    ):
+        if value is not None:
+            options[name] = value
+            flags[name] = flag
     if robot_scheme(args.robot) is not None and (args.persona is not None or args.individual is not None):
         raise ConfigError(
             "--persona and --individual choose the simulated user; with --robot the person is "
@@ -279,7 +285,8 @@ def run(args: argparse.Namespace) -> int:
                 file=sys.stderr,
             )
         return 1
-    result = session.run()
+    with errors_naming_flags(flags):  # the module is built (its options checked) as the run starts
+        result = session.run()
     if session.transcript is not None:
         session.transcript.print_summary()
     rounds = sum(t.rounds for t in result.outcomes)

@@ -13,7 +13,13 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from framework.cli.options import TRUST_HELP, add_password_file_option, broker_from_args, parse_key_values
+from framework.cli.options import (
+    TRUST_HELP,
+    add_password_file_option,
+    broker_from_args,
+    errors_naming_flags,
+    parse_key_values,
+)
 from framework.core.errors import ConfigError
 
 
@@ -169,22 +175,19 @@ def serve_decision(args: argparse.Namespace) -> int:
         cache_size=args.cache_size,
         decision_deadline_s=args.decision_deadline,
     )
-    try:
+    limit_flags = {
+        "max_clients": "--max-clients",
+        "client_idle_s": "--client-idle",
+        "client_queue": "--client-queue",
+        "client_rate": "--client-rate",
+        "client_burst": "--client-burst",
+        "cache_size": "--cache-size",
+        "decision_deadline_s": "--decision-deadline",
+    }
+    with errors_naming_flags(limit_flags):
         limits.check()
-    except ConfigError as exc:
-        flags = {
-            "max_clients": "--max-clients",
-            "client_idle_s": "--client-idle",
-            "client_queue": "--client-queue",
-            "client_rate": "--client-rate",
-            "client_burst": "--client-burst",
-            "cache_size": "--cache-size",
-            "decision_deadline_s": "--decision-deadline",
-        }
-        text = str(exc)
-        for name, flag in flags.items():
-            text = text.replace(f" {name} ", f" {flag} ")
-        raise ConfigError(text) from None
+    # the module's options set by a flag: its errors (at start) name the flag
+    module_flags = {"horizon": "--horizon"} if args.horizon is not None else {}
     transport = MqttTransport(
         broker_from_args(args.broker, args.password_file),
         prefix=args.prefix,
@@ -242,7 +245,8 @@ def serve_decision(args: argparse.Namespace) -> int:
                 summary["transport"] = transport.stats()
                 await bus.stop()
 
-    clock.run(main())
+    with errors_naming_flags(module_flags):
+        clock.run(main())
     line = json.dumps(summary, sort_keys=True)
     print(line, flush=True)
     if args.stats is not None:

@@ -16,11 +16,7 @@ from typing import TYPE_CHECKING, Any
 from framework.cli.console import make_console
 from framework.cli.options import parse_key_values, warn_if_pickle
 from framework.core.errors import ConfigError
-from framework.core.registry import USER_MODELS_GROUP, entry_point_names
-
-#: The names of framework.learning.user_models.outliers.OUTLIER_METHODS, for the help text only
-#: (importing that module imports scikit-learn; run() checks against the real table).
-OUTLIER_NAMES = ("none", "if", "lof", "ocsvm")
+from framework.core.registry import OUTLIER_METHODS_GROUP, USER_MODELS_GROUP, entry_point_names
 
 if TYPE_CHECKING:
     from rich.table import Table
@@ -47,7 +43,15 @@ def register(subparsers: Any) -> None:
         "--outliers",
         default="none",
         metavar="METHOD",
-        help=f"outlier removal before training: {', '.join(OUTLIER_NAMES)} (default none)",
+        help=f"outlier removal before training: {', '.join(entry_point_names(OUTLIER_METHODS_GROUP))}, "
+        "or a plug-in (default none)",
+    )
+    p.add_argument(
+        "--outlier-option",
+        action="append",
+        default=[],
+        metavar="K=V",
+        help="an option of the outlier method, e.g. contamination=0.02 (repeatable; V parsed as JSON)",
     )
     p.add_argument("--out", type=Path, required=True, metavar="FILE", help="model file to write")
     p.add_argument("--seed", type=int, default=0, help="seed of the split and the model (default 0)")
@@ -72,7 +76,8 @@ def run(args: argparse.Namespace) -> int:
     from framework.learning.training import train_model
     from framework.learning.user_models import OUTLIER_METHODS, USER_MODELS, save_model
 
-    OUTLIER_METHODS.get(args.outliers)  # unknown names: one line with the known ones
+    outlier_options = parse_key_values(args.outlier_option, "--outlier-option")
+    OUTLIER_METHODS.build(args.outliers, outlier_options)  # a bad name or option: one line, before the data
     USER_MODELS.get(args.model)
     params = parse_key_values(args.param, "--param")
     console = make_console()
@@ -84,6 +89,7 @@ def run(args: argparse.Namespace) -> int:
             args.model,
             params,
             outliers=args.outliers,
+            outlier_options=outlier_options,
             seed=args.seed,
             test_size=None if args.all_data else 0.25,
             source=str(args.data.resolve()),

@@ -1,11 +1,11 @@
 """Name -> plugin registries, with discovery by entry point or module import.
 
-Every plug-in kind (actions, decision modules, user models, emotion recognisers, question
-detectors, ...) is a :class:`Registry` and is found the same way: the built-ins are the
-``adaptive-hri`` package's own entry points (``pyproject.toml``), third-party packages declare
-entry points in the same groups, and ``--actions MODULE`` (or :func:`load_module`) imports a
-module or a ``.py`` file by path whose ``@register_...`` decorators register its plugins. Core
-code is never edited to add a plugin.
+Every plug-in kind (actions, decision modules, user models, MPC cost functions, outlier methods,
+event types, robot backends, emotion recognisers, question detectors) is a :class:`Registry` and
+is found the same way: the built-ins are the ``adaptive-hri`` package's own entry points
+(``pyproject.toml``), third-party packages declare entry points in the same groups, and
+``--actions MODULE`` (or :func:`load_module`) imports a module or a ``.py`` file by path whose
+``@register_...`` decorators register its plugins. Core code is never edited to add a plugin.
 """
 
 from __future__ import annotations
@@ -30,6 +30,9 @@ C = TypeVar("C")
 ACTIONS_GROUP = "adaptive_hri.actions"
 DECISION_MODULES_GROUP = "adaptive_hri.decision_modules"
 USER_MODELS_GROUP = "adaptive_hri.user_models"
+MPC_COSTS_GROUP = "adaptive_hri.mpc_costs"
+OUTLIER_METHODS_GROUP = "adaptive_hri.outlier_methods"
+EVENTS_GROUP = "adaptive_hri.events"
 
 
 def did_you_mean(word: str, options: Iterable[str]) -> str:

@@ -10,18 +10,21 @@ At every decision point:
    (:class:`framework.interaction.reward.RewardFunction`, coefficients configurable per user) from what
    was observed before and after the action, and keeps the sample for adaptation.
 
-**Cost functions** (:data:`COST_FUNCTIONS`; higher is better):
+**Cost functions** (:data:`COST_FUNCTIONS`, a plug-in kind: entry point group
+``adaptive_hri.mpc_costs``; higher is better), built by the registry with ``cost_options``:
 
 ``quality`` (default)
     expected quality of the reaction: ``sum_k p_k * v_k`` with label values
-    ``bad = -1, neutral = 0, good = 1`` (``label_values`` to change them).
+    ``bad = -1, neutral = 0, good = 1`` (option ``label_values`` changes some of them).
 ``p_good``
-    probability of a good reaction.
+    probability of a good reaction (option ``label``: of another label).
 ``reward``
     the predicted Eq.-1 reward: the transition model predicts the emotion and gaze shares
     after the action, and Eq. 1 scores their change (needs a transition model).
 
-A custom cost is any callable ``cost(proba, states, next_states, reward) -> scores``.
+A plug-in cost is a :class:`Cost` subclass registered with ``@register_cost_function`` (or
+declared as an entry point); a callable ``cost(proba, states, next_states, reward) -> scores``
+can also be passed as ``cost`` directly.
 
 **Objectives.** ``objective="labels"`` is the paper's: each step is scored by the cost function
 of the predicted reaction label. ``objective="levels"`` (the default for H>1,
@@ -100,18 +103,19 @@ from __future__ import annotations
 
 import copy
 import logging
+import numbers
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol, cast
+from typing import Any, ClassVar, Protocol, TypeVar, cast
 
 import numpy as np
 
 from framework.core.clock import Clock
 from framework.core.errors import ConfigError
 from framework.core.events import LogMessage, ModelAdapted
-from framework.core.registry import Registry
+from framework.core.registry import MPC_COSTS_GROUP, Plugin, Registry
 from framework.decision.module import (
     Decision,
     DecisionContext,
@@ -121,7 +125,7 @@ from framework.decision.module import (
 )
 from framework.interaction.expressive_state import ADAPTIVE_ACTIONS
 from framework.interaction.features import LABELS, N_STATE, candidate_matrix, decode_state
-from framework.interaction.reward import PAPER_REWARD, RewardFunction
+from framework.interaction.reward import PAPER_REWARD, RewardFunction, reward_function
 from framework.learning.dataset import Dataset, read_dataset
 from framework.learning.transition_model import (
     ROBOT_COLS,
@@ -154,12 +158,54 @@ OBJECTIVES = ("auto", "labels", "levels")
 DEFAULT_CHANGE_COST = 0.01
 
 
-@dataclass(frozen=True)
-class QualityCost:
-    """Expected quality ``sum_k p_k v_k`` of the predicted reaction."""
+class Cost(Plugin):
+    """A built-in or plug-in MPC cost function (``@register_cost_function``, entry point group
+    ``adaptive_hri.mpc_costs``): its options are its constructor's keyword defaults, bound by
+    :meth:`Registry.build <framework.core.registry.Registry.build>` from the MPC's
+    ``cost_options``; calling it scores rows (higher is better)."""
 
-    values: tuple[float, ...] = tuple(DEFAULT_LABEL_VALUES[lab] for lab in LABELS)
-    needs_transition: bool = False
+    #: Whether it scores the transition model's predicted next states (``next_states``).
+    needs_transition: ClassVar[bool] = False
+
+    def __call__(
+        self, proba: np.ndarray, states: np.ndarray, next_states: np.ndarray | None, reward: RewardFunction
+    ) -> np.ndarray:
+        raise NotImplementedError
+
+
+#: The MPC's cost functions by name (a plug-in kind: entry point group ``adaptive_hri.mpc_costs``).
+COST_FUNCTIONS: Registry[Callable[..., CostFunction]] = Registry("MPC cost function", MPC_COSTS_GROUP)
+CF = TypeVar("CF", bound=type[Cost])
+
+
+def register_cost_function(cls: CF) -> CF:
+    """Class decorator: make an MPC cost function available by its ``name``."""
+    return COST_FUNCTIONS.register_class(cls)
+
+
+@register_cost_function
+class QualityCost(Cost):
+    """Expected quality ``sum_k p_k v_k`` of the predicted reaction; ``label_values`` changes
+    some of the values (bad -1, neutral 0, good 1)."""
+
+    name = "quality"
+
+    def __init__(self, label_values: Mapping[str, float] | None = None) -> None:
+        values = dict(DEFAULT_LABEL_VALUES)
+        if label_values is not None:
+            if not isinstance(label_values, Mapping):
+                raise ConfigError(f"option 'label_values' must be a mapping (got {label_values!r})")
+            unknown = sorted(set(label_values) - set(LABELS))
+            if unknown:
+                raise ConfigError(
+                    f"option 'label_values' has unknown labels {unknown} (the labels: {', '.join(LABELS)})"
+                )
+            for lab, v in label_values.items():
+                if isinstance(v, bool) or not isinstance(v, int | float):
+                    raise ConfigError(f"option 'label_values': {lab!r} must be a number (got {v!r})")
+            values.update(label_values)
+        self.label_values = label_values
+        self.values = tuple(float(values[lab]) for lab in LABELS)
 
     def __call__(
         self, proba: np.ndarray, states: np.ndarray, next_states: np.ndarray | None, reward: RewardFunction
@@ -167,12 +213,16 @@ class QualityCost:
         return np.asarray(proba @ np.asarray(self.values))
 
 
-@dataclass(frozen=True)
-class ProbabilityCost:
+@register_cost_function
+class ProbabilityCost(Cost):
     """Probability of one label (``good`` by default)."""
 
-    label: str = "good"
-    needs_transition: bool = False
+    name = "p_good"
+
+    def __init__(self, label: str = "good") -> None:
+        if label not in LABELS:
+            raise ConfigError(f"option 'label' must be one of {', '.join(LABELS)} (got {label!r})")
+        self.label = label
 
     def __call__(
         self, proba: np.ndarray, states: np.ndarray, next_states: np.ndarray | None, reward: RewardFunction
@@ -180,11 +230,12 @@ class ProbabilityCost:
         return np.asarray(proba[:, LABELS.index(self.label)])
 
 
-@dataclass(frozen=True)
-class RewardCost:
+@register_cost_function
+class RewardCost(Cost):
     """Predicted Eq.-1 reward of the change to the transition model's predicted state."""
 
-    needs_transition: bool = True
+    name = "reward"
+    needs_transition = True
 
     def __call__(
         self, proba: np.ndarray, states: np.ndarray, next_states: np.ndarray | None, reward: RewardFunction
@@ -194,26 +245,17 @@ class RewardCost:
         return np.asarray(reward.from_vectors(states[:, SHARE_COLS], next_states[:, SHARE_COLS]))
 
 
-#: The MPC's cost functions by name (a plug-in kind: entry point group ``adaptive_hri.mpc_costs``).
-COST_FUNCTIONS: Registry[Callable[[], CostFunction]] = Registry("MPC cost function", "adaptive_hri.mpc_costs")
-COST_FUNCTIONS.register("quality", QualityCost)
-COST_FUNCTIONS.register("p_good", ProbabilityCost)
-COST_FUNCTIONS.register("reward", RewardCost)
-
-
-def make_cost(cost: str | CostFunction, label_values: dict[str, float] | None = None) -> CostFunction:
+def make_cost(cost: str | CostFunction, options: Mapping[str, Any] | None = None) -> CostFunction:
+    """The cost function ``cost`` names, built with ``options`` by the registry (a callable is
+    used as it is, and takes no options)."""
     if callable(cost):
+        if options:
+            raise ConfigError("option 'cost_options' applies to a named cost function, not a callable")
         return cost
-    factory = COST_FUNCTIONS.get(cost)  # a ConfigError naming the known ones
-    if cost == "quality":
-        values = dict(DEFAULT_LABEL_VALUES)
-        if label_values:
-            unknown = set(label_values) - set(LABELS)
-            if unknown:
-                raise ConfigError(f"label_values: unknown labels {sorted(unknown)}")
-            values.update(label_values)
-        return QualityCost(tuple(float(values[lab]) for lab in LABELS))
-    return factory()
+    if not isinstance(cost, str):
+        raise ConfigError(f"option 'cost' must be a cost function's name or a callable (got {cost!r})")
+    built: CostFunction = COST_FUNCTIONS.build(cost, options)
+    return built
 
 
 @dataclass(frozen=True)
@@ -499,6 +541,10 @@ def _is_dataset(path: Path) -> bool:
     return True
 
 
+def _number(value: Any) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
 def label_from_reward(reward: float, threshold: float) -> str:
     """The reaction label implied by an Eq.-1 reward (used where no judge labels exist)."""
     if reward > threshold:
@@ -516,7 +562,9 @@ class MPCDecision(DecisionModule):
     file, called in :meth:`setup` (a run passes its default model this way: the cached LightGBM
     model, built on first use). ``reward``: a
     :class:`RewardFunction` or a mapping ``{"alpha": {...}, "beta": {...}}`` of per-user
-    coefficients. ``adapt_strategy`` / ``adapt_options``: see :mod:`framework.learning.adaptation`.
+    coefficients. ``cost`` and
+    ``cost_options``: the cost function and its options (module docs). ``adapt_strategy`` /
+    ``adapt_options``: see :mod:`framework.learning.adaptation`.
     ``trust``: also load a pickled model file (it can run arbitrary code: only for files you
     made). ``compiled``:
     ``"auto"``, ``"always"`` or ``"never"`` (see module docs; never changes results).
@@ -539,7 +587,7 @@ class MPCDecision(DecisionModule):
         reward: RewardFunction | dict[str, Any] | None = None,
         base_dataset: str | Path | Dataset | None = None,
         cost: str | CostFunction = "quality",
-        label_values: dict[str, float] | None = None,
+        cost_options: dict[str, Any] | None = None,
         discount: float = 0.9,
         beam_width: int | None = 4,
         transition: TransitionModel | None = None,
@@ -564,7 +612,7 @@ class MPCDecision(DecisionModule):
         self.reward = reward
         self.base_dataset = base_dataset
         self.cost = cost
-        self.label_values = label_values
+        self.cost_options = cost_options
         self.discount = discount
         self.beam_width = beam_width
         self.transition = transition
@@ -581,8 +629,41 @@ class MPCDecision(DecisionModule):
         self.risk = risk
         self.talk_rounds = talk_rounds
         self.level_model = level_model
+        # Every option is checked here, once: built by the registry, a bad value is one line
+        # "decision module 'mpc': option 'horizon' must be ..." before the run starts.
+        self._check_options()
+        self._objective = ("labels" if horizon == 1 else "levels") if objective == "auto" else objective
+        self._cost = make_cost(cost, cost_options)
+        self._reward = self._make_reward()
         self._ready = False
         self._notices: list[str] = []
+
+    def _check_options(self) -> None:
+        h = self.horizon
+        if isinstance(h, bool) or not isinstance(h, int):
+            raise ConfigError(f"option 'horizon' must be an integer (got {h!r})")
+        if h < 1:
+            raise ConfigError(f"option 'horizon' must be at least 1 (got {h!r})")
+        if not _number(self.discount) or not 0.0 < self.discount <= 1.0:
+            raise ConfigError(f"option 'discount' must be in (0, 1] (got {self.discount!r})")
+        beam = self.beam_width
+        if beam is not None and (isinstance(beam, bool) or not isinstance(beam, int) or beam < 1):
+            raise ConfigError(
+                f"option 'beam_width' must be an integer of at least 1, or None to search "
+                f"exhaustively (got {beam!r})"
+            )
+        for name, value, choices in (
+            ("compiled", self.compiled, COMPILED_MODES),
+            ("objective", self.objective, OBJECTIVES),
+        ):
+            if value not in choices:
+                raise ConfigError(f"option {name!r} must be one of {', '.join(choices)} (got {value!r})")
+        for name, number in (("change_cost", self.change_cost), ("risk", self.risk)):
+            if not _number(number) or number < 0:
+                raise ConfigError(f"option {name!r} must be a number >= 0 (got {number!r})")
+        rounds = self.talk_rounds
+        if rounds is not None and (isinstance(rounds, bool) or not isinstance(rounds, int) or rounds < 1):
+            raise ConfigError(f"option 'talk_rounds' must be an integer of at least 1 (got {rounds!r})")
 
     # -- setup -------------------------------------------------------------------------
     async def setup(self) -> None:
@@ -601,29 +682,6 @@ class MPCDecision(DecisionModule):
         """Load (or build) the model, the transition model and the adapter (blocking)."""
         if self._ready:
             return
-        if isinstance(self.horizon, bool) or not isinstance(self.horizon, int) or self.horizon < 1:
-            raise ConfigError(f"MPC horizon must be an integer >= 1 (got {self.horizon!r})")
-        if not 0.0 < float(self.discount) <= 1.0:
-            raise ConfigError(f"MPC discount must be in (0, 1] (got {self.discount!r})")
-        if self.beam_width is not None and int(self.beam_width) < 1:
-            raise ConfigError(f"MPC beam_width must be >= 1 (got {self.beam_width!r})")
-        if self.compiled not in COMPILED_MODES:
-            raise ConfigError(
-                f"MPC compiled must be one of {', '.join(COMPILED_MODES)} (got {self.compiled!r})"
-            )
-        if self.objective not in OBJECTIVES:
-            raise ConfigError(
-                f"MPC objective must be one of {', '.join(OBJECTIVES)} (got {self.objective!r})"
-            )
-        if float(self.change_cost) < 0 or float(self.risk) < 0:
-            raise ConfigError("MPC change_cost and risk must be >= 0")
-        if self.talk_rounds is not None and int(self.talk_rounds) < 1:
-            raise ConfigError(f"MPC talk_rounds must be >= 1 (got {self.talk_rounds!r})")
-        self._objective = (
-            ("labels" if self.horizon == 1 else "levels") if self.objective == "auto" else self.objective
-        )
-        self._cost = make_cost(self.cost, self.label_values)
-        self._reward = self._make_reward()
         meta: dict[str, Any] = {}
         model_path: Path | None = None
         if isinstance(self.model, UserModel):
@@ -700,21 +758,10 @@ class MPCDecision(DecisionModule):
         )
 
     def _make_reward(self) -> RewardFunction:
-        r = self.reward
-        if r is None:
-            return PAPER_REWARD
-        if isinstance(r, RewardFunction):
-            return r
-        if isinstance(r, dict):
-            unknown = set(r) - {"alpha", "beta"}
-            if unknown:
-                raise ConfigError(f"MPC reward: unknown keys {sorted(unknown)} (expected alpha, beta)")
-            from framework.interaction.reward import PAPER_ALPHA, PAPER_BETA
-
-            return RewardFunction(
-                alpha={**PAPER_ALPHA, **r.get("alpha", {})}, beta={**PAPER_BETA, **r.get("beta", {})}
-            )
-        raise ConfigError(f"MPC reward must be a RewardFunction or a mapping, not {type(r).__name__}")
+        try:
+            return reward_function(self.reward)
+        except ConfigError as exc:
+            raise ConfigError(f"option 'reward': {exc}") from None
 
     def _load_base(self, meta: dict[str, Any]) -> Dataset | None:
         src = self.base_dataset

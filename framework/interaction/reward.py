@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -67,3 +68,28 @@ class RewardFunction:
 
 
 PAPER_REWARD = RewardFunction()
+
+
+def reward_function(spec: RewardFunction | Mapping[str, Any] | None) -> RewardFunction:
+    """The reward ``spec`` describes: a :class:`RewardFunction` as it is, None for the paper's, or
+    a mapping ``{"alpha": {...}, "beta": {...}}`` of coefficients that replace some of the
+    paper's (an unknown key, emotion or gaze direction is a :class:`ConfigError`)."""
+    if spec is None:
+        return PAPER_REWARD
+    if isinstance(spec, RewardFunction):
+        return spec
+    if not isinstance(spec, Mapping):
+        raise ConfigError(f"expected a mapping with 'alpha' and/or 'beta', not {type(spec).__name__}")
+    unknown = sorted(set(spec) - {"alpha", "beta"})
+    if unknown:
+        raise ConfigError(f"unknown keys {unknown} (expected alpha, beta)")
+    parts: dict[str, dict[str, float]] = {}
+    for key, paper in (("alpha", PAPER_ALPHA), ("beta", PAPER_BETA)):
+        given = spec.get(key, {})
+        if not isinstance(given, Mapping):
+            raise ConfigError(f"{key} must be a mapping of coefficients (got {given!r})")
+        for name, value in given.items():
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ConfigError(f"{key} {name!r} must be a number (got {value!r})")
+        parts[key] = {**paper, **given}
+    return RewardFunction(alpha=parts["alpha"], beta=parts["beta"])

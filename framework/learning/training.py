@@ -13,6 +13,7 @@ true label, columns: predicted label, both in :data:`~framework.interaction.feat
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -103,6 +104,7 @@ def train_model(
     params: dict[str, Any] | None = None,
     *,
     outliers: str = "none",
+    outlier_options: Mapping[str, Any] | None = None,
     seed: int = 0,
     test_size: float | None = TEST_SIZE,
     source: str = "",
@@ -111,7 +113,8 @@ def train_model(
 ) -> TrainingResult:
     """Train ``model`` on the training split of ``ds`` (all of it if ``test_size`` is None).
 
-    Outlier removal (``if``, ``lof``, ``ocsvm``) filters the training rows only. With
+    Outlier removal (``if``, ``lof``, ``ocsvm``, or a plug-in, with ``outlier_options``) filters
+    the training rows only. With
     ``transition`` the metadata also holds a :class:`~framework.learning.transition_model.TransitionModel`
     fitted on the training rows (what the MPC's ``labels`` objective needs for horizons above
     1), when the dataset has consecutive rounds, and a
@@ -127,7 +130,9 @@ def train_model(
         train_idx, test_idx = split_dataset(ds, test_size=test_size, seed=seed)
     X = ds.model_inputs()
     y = encode_labels(ds.y)
-    filtered = remove_outliers(X[train_idx], y[train_idx], method=outliers, seed=seed)
+    filtered = remove_outliers(
+        X[train_idx], y[train_idx], method=outliers, options=outlier_options, seed=seed
+    )
     t0 = time.perf_counter()
     with reporter.task(f"training {model} on {len(filtered.y)} rows"):
         estimator.fit(filtered.X, filtered.y)
@@ -141,6 +146,7 @@ def train_model(
         "simulations": int(len(np.unique(ds.groups))),
         "seed": seed,
         "outliers": outliers,
+        **({"outlier_options": dict(outlier_options)} if outlier_options else {}),
         "outliers_removed": filtered.removed,
         "train_seconds": round(seconds, 3),
         "label_counts": ds.label_counts(),

@@ -346,7 +346,53 @@ def test_talks_lifecycle_and_filtered_kwargs(tmp_path: Path) -> None:
 
 def test_decision_options_the_module_does_not_take_are_an_error(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["run", str(INTERVIEW), "--decision", "random", "--horizon", "2", "-q"]) == 2
-    assert "does not take option 'horizon'" in capsys.readouterr().err
+    assert "decision module 'random' does not take --horizon (it takes: seed)" in capsys.readouterr().err
+    assert main(["run", str(INTERVIEW), "--decision", "random", "--decision-option", "horizon=2", "-q"]) == 2
+    assert "decision module 'random' does not take option 'horizon'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("given", "message"),
+    [
+        (["--horizon", "0"], "decision module 'mpc': --horizon must be at least 1 (got 0)"),
+        (
+            ["--decision-option", "horizon=0"],
+            "decision module 'mpc': option 'horizon' must be at least 1 (got 0)",
+        ),
+        (
+            ["--decision-option", "horizon=1.5"],
+            "decision module 'mpc': option 'horizon' must be an integer (got 1.5)",
+        ),
+        (
+            ["--decision-option", "discount=0"],
+            "decision module 'mpc': option 'discount' must be in (0, 1] (got 0)",
+        ),
+        (
+            ["--decision-option", "beam_width=0"],
+            "decision module 'mpc': option 'beam_width' must be an integer of at least 1, or None to search "
+            "exhaustively (got 0)",
+        ),
+        (
+            ["--decision-option", "objective=deep"],
+            "decision module 'mpc': option 'objective' must be one of auto, labels, levels (got 'deep')",
+        ),
+        (
+            ["--decision-option", "risk=-1"],
+            "decision module 'mpc': option 'risk' must be a number >= 0 (got -1)",
+        ),
+        (
+            ["--decision-option", "talk_rounds=0"],
+            "decision module 'mpc': option 'talk_rounds' must be an integer of at least 1 (got 0)",
+        ),
+    ],
+)
+def test_mpc_options_are_checked_once_by_the_module_and_the_cli_names_its_flags(
+    given: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    log = tmp_path / "run.jsonl"
+    assert main(["run", str(INTERVIEW), *given, "-q", "--log", str(log)]) == 2
+    assert capsys.readouterr().err.strip() == f"error: {message}"
+    assert not log.exists()  # the module is built before anything runs or is logged
 
 
 def test_ctrl_c_stops_cleanly_with_the_log_flushed(tmp_path: Path) -> None:

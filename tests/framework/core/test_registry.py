@@ -2,15 +2,34 @@
 
 from __future__ import annotations
 
+from importlib import metadata
 from typing import Any
 
 import pytest
 
 from framework.core.errors import ConfigError
+from framework.core.events import EVENT_TYPES
 from framework.core.registry import REQUIRED, Plugin, Registry
 from framework.decision.module import DECISION_MODULES
+from framework.decision.mpc import COST_FUNCTIONS
 from framework.interaction.action import ACTIONS
+from framework.interaction.robot import ROBOTS
 from framework.learning.user_models.base import USER_MODELS
+from framework.learning.user_models.outliers import OUTLIER_METHODS
+from framework.perception.interfaces import EMOTION_RECOGNIZERS, QUESTION_DETECTORS
+
+#: Every plug-in kind (docs/architecture.md, "Where to add").
+PLUGIN_KINDS: tuple[Registry[Any], ...] = (
+    ACTIONS,
+    DECISION_MODULES,
+    USER_MODELS,
+    COST_FUNCTIONS,
+    OUTLIER_METHODS,
+    EVENT_TYPES,
+    ROBOTS,
+    EMOTION_RECOGNIZERS,
+    QUESTION_DETECTORS,
+)
 
 
 class Greeter(Plugin):
@@ -103,3 +122,26 @@ def test_every_built_in_decision_module_and_user_model_declares_its_options() ->
             assert isinstance(getattr(cls, "defaults", None), type(Plugin.defaults)), name
     assert DECISION_MODULES.get("mpc").defaults["horizon"] == 1
     assert USER_MODELS.get("lgbm").defaults["num_leaves"] == 80
+
+
+def test_every_built_in_of_every_kind_is_an_entry_point_of_the_package() -> None:
+    """The built-ins are found exactly as a third-party package's plug-ins are: each is declared in
+    pyproject.toml, by name (``name = "module:Object"``) or by the module that registers it."""
+    own = metadata.distribution("adaptive-hri").entry_points
+    for registry in PLUGIN_KINDS:
+        group = registry.entry_point_group
+        assert group is not None and group.startswith("adaptive_hri."), registry.kind
+        declared = [ep for ep in own if ep.group == group]
+        assert declared, f"{registry.kind}: pyproject.toml declares no entry point in {group}"
+        named = {ep.name: ep for ep in declared if ":" in ep.value}
+        modules = [ep.value for ep in declared if ":" not in ep.value]
+        for name, item in registry.items():
+            module = item.__module__
+            if module.split(".")[0] not in ("framework", "actions", "simulator"):
+                continue  # a test's own plug-in
+            if name in named:
+                assert named[name].load() is item, (registry.kind, name)
+            else:
+                assert any(module == m or module.startswith(m + ".") for m in modules), (
+                    f"{registry.kind} {name!r} of {module} is not declared in {group}"
+                )

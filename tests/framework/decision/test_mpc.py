@@ -215,6 +215,56 @@ def test_decide_never_suspends_and_registry_kwargs(trained: Any, tmp_path: Any) 
     assert len(stop.value.value.plan) == 2  # the transition model came from the model file
 
 
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        ({"horizon": 0}, "option 'horizon' must be at least 1 (got 0)"),
+        ({"horizon": True}, "option 'horizon' must be an integer (got True)"),
+        ({"discount": 1.5}, "option 'discount' must be in (0, 1] (got 1.5)"),
+        (
+            {"beam_width": 0},
+            "option 'beam_width' must be an integer of at least 1, or None to search exhaustively (got 0)",
+        ),
+        ({"compiled": "x"}, "option 'compiled' must be one of auto, always, never (got 'x')"),
+        ({"change_cost": -0.1}, "option 'change_cost' must be a number >= 0 (got -0.1)"),
+        ({"reward": {"gamma": {}}}, "option 'reward': unknown keys ['gamma'] (expected alpha, beta)"),
+        ({"cost": "fun"}, "unknown MPC cost function 'fun' (available: p_good, quality, reward)"),
+        (
+            {"cost_options": {"label_valeus": {"good": 2}}},
+            "MPC cost function 'quality' does not take option 'label_valeus'; did you mean 'label_values'? "
+            "(it takes: label_values)",
+        ),
+        (
+            {"cost_options": {"label_values": {"great": 2}}},
+            "MPC cost function 'quality': option 'label_values' has unknown labels ['great'] "
+            "(the labels: bad, neutral, good)",
+        ),
+        (
+            {"cost": "p_good", "cost_options": {"label": "great"}},
+            "MPC cost function 'p_good': option 'label' must be one of bad, neutral, good (got 'great')",
+        ),
+    ],
+)
+def test_every_option_is_checked_once_when_the_module_is_built(options: dict[str, Any], message: str) -> None:
+    """No model is needed: the registry builds the module (and its cost function, with the
+    binder) and a bad option is one line in the binder's style, before anything is loaded."""
+    with pytest.raises(ConfigError) as info:
+        DECISION_MODULES.build("mpc", options)
+    assert str(info.value) == f"decision module 'mpc': {message}"
+
+
+def test_cost_options_reach_the_cost_function(trained: Any) -> None:
+    model, _, ds = trained
+    ctx = _contexts(ds, 1)[0]
+    proba = model.predict_proba(candidate_matrix(ctx.state))
+    d = decide_now(
+        MPCDecision(model=model, cost_options={"label_values": {"bad": 0, "good": 0, "neutral": 1}}), ctx
+    )
+    assert d.action == ADAPTIVE_ACTIONS[int(np.argmax(proba[:, LABELS.index("neutral")]))]
+    d = decide_now(MPCDecision(model=model, cost="p_good", cost_options={"label": "bad"}), ctx)
+    assert d.action == ADAPTIVE_ACTIONS[int(np.argmax(proba[:, LABELS.index("bad")]))]
+
+
 def test_configuration_errors(trained: Any) -> None:
     model, _, ds = trained
     ctx = _contexts(ds, 1)[0]

@@ -531,6 +531,33 @@ def test_serve_decision_command_errors() -> None:
     assert r.returncode == 2 and "needs --model" in r.stderr
 
 
+def test_serve_decision_checks_the_modules_options_at_start_naming_its_flags(small_model: Path) -> None:
+    for extra, message in (
+        (["--horizon", "0"], "error: decision module 'mpc': --horizon must be at least 1 (got 0)"),
+        (
+            ["--option", "horizon=0"],
+            "error: decision module 'mpc': option 'horizon' must be at least 1 (got 0)",
+        ),
+    ):
+        r = subprocess.run(
+            [
+                *HRI,
+                "serve",
+                "decision",
+                "--broker",
+                "mqtt://127.0.0.1:1",
+                "--model",
+                str(small_model),
+                *extra,
+            ],
+            capture_output=True,
+            text=True,
+            timeout=120,
+            cwd=REPO_ROOT,
+        )
+        assert (r.returncode, r.stderr.strip()) == (2, message)  # before connecting to the broker
+
+
 def test_tls_broker_with_a_lab_ca(tmp_path: Path) -> None:
     """mqtts:// against a TLS listener with a self-signed lab certificate."""
     import shutil

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from framework.cli.main import main
+from framework.core.errors import ConfigError
 from framework.learning.training import train_model
 from framework.learning.user_models import UserModel, save_model
 from framework.learning.user_models import compiled as compiled_mod
@@ -113,8 +114,8 @@ def test_without_lleaves_lightgbm_predicts(small: Any, monkeypatch: pytest.Monke
     model, X, _ = small
     monkeypatch.setattr(compiled_mod, "lleaves_available", lambda: False)
     assert CompiledLightGBM.for_model(model) is None
-    with pytest.raises(Exception, match="compiled must be one of"):
-        MPCDecision(model=model, compiled="sometimes").prepare()
+    with pytest.raises(ConfigError, match="option 'compiled' must be one of"):
+        MPCDecision(model=model, compiled="sometimes")
     mpc = MPCDecision(model=model, compiled="always")
     assert mpc.predictor is model
 

@@ -135,6 +135,26 @@ def test_unknown_model_and_parameter_are_config_errors() -> None:
         remove_outliers(np.zeros((20, 38)), np.zeros(20, dtype=int), method="zscore")
 
 
+def test_outlier_methods_are_built_with_their_options_by_the_registry(data: tuple[np.ndarray, ...]) -> None:
+    Xtr, ytr, _, _ = data
+    more = remove_outliers(Xtr, ytr, method="if", options={"contamination": 0.05}, seed=0)
+    assert more.removed > remove_outliers(Xtr, ytr, method="if", seed=0).removed
+    for options, message in (
+        (
+            {"contaminaton": 0.05},
+            "outlier method 'if' does not take option 'contaminaton'; did you mean "
+            "'contamination'? (it takes: contamination, seed)",
+        ),
+        ({"contamination": "5%"}, "outlier method 'if': option 'contamination' must be a number (got '5%')"),
+        ({"contamination": 0.9}, "outlier method 'if': option 'contamination' must be in (0, 0.5] (got 0.9)"),
+    ):
+        with pytest.raises(ConfigError) as info:
+            remove_outliers(Xtr, ytr, method="if", options=options)
+        assert str(info.value) == message
+    with pytest.raises(ConfigError, match="outlier method 'none' does not take option 'contamination'"):
+        remove_outliers(Xtr, ytr, method="none", options={"contamination": 0.05})
+
+
 def test_register_your_own_model(data: tuple[np.ndarray, ...]) -> None:
     class Prior(UserModel):
         """Always predicts the training label shares."""
