@@ -16,8 +16,8 @@
   ``cancelled``, a ``LogMessage`` at level ``error`` says in which talk and round, and
   :attr:`SessionResult.error` holds that one line;
 * the **decision module** - ``DECISION_MODULES.build(name, decision_options, provided=...)``
-  (:func:`make_decision_module`), the run providing ``seed``, ``bus``, ``clock``, ``person``
-  and the default model to the modules that declare them; it is built
+  (:func:`make_decision_module`), the run providing ``seed``, ``bus``, ``clock``, ``person``,
+  the default model and ``reward`` to the modules that declare them; it is built
   before anything runs, so a bad option fails first;
 * the **subscribers** - the live transcript (unless ``transcript=False``) and the JSON Lines
   event log (``log``);
@@ -108,6 +108,9 @@ class SessionConfig:
     variables: dict[str, Any] = field(default_factory=dict)
     #: Fix the robot's gaze strategy for every talk (None: drawn per talk from the seed).
     gaze_strategy: str | None = None
+    #: The reward of Eq. 1 the run scores every decision with (``FeedbackScored.reward``, the
+    #: transcript, what an adapting module learns from); decision modules that declare a
+    #: ``reward`` option plan with it unless their own option says otherwise.
     reward: RewardFunction = PAPER_REWARD
     #: Where the transcript goes (a rich Console on stdout by default).
     console: Console | None = None
@@ -267,11 +270,13 @@ def make_decision_module(
     person: str = "",
     options: dict[str, Any] | None = None,
     reporter: Reporter = SILENT,
+    reward: RewardFunction = PAPER_REWARD,
 ) -> DecisionModule:
     """Build the registered decision module ``name`` with the user's ``options``.
 
-    The run provides ``seed``, ``bus``, ``clock``, ``person`` and the default user model (built
-    on first use, see :mod:`framework.app.bootstrap`) to the modules that declare them.
+    The run provides ``seed``, ``bus``, ``clock``, ``person``, the default user model (built
+    on first use, see :mod:`framework.app.bootstrap`) and its ``reward`` (the
+    one the run scores decisions with) to the modules that declare them.
     """
     model = functools.partial(default_model, reporter)
     provided: dict[str, Any] = {
@@ -281,6 +286,7 @@ def make_decision_module(
         "person": person,
         "model": model,
         "default_model": model,
+        "reward": reward,
     }
     module = DECISION_MODULES.build(name, options, provided=provided)
     if not isinstance(module, DecisionModule):
@@ -447,6 +453,7 @@ class Session:
             person=cast.person,
             options=cfg.decision_options,
             reporter=cfg.reporter,
+            reward=cfg.reward,
         )
         if cfg.log is not None:
             self.writer = EventLogWriter(cfg.log, timings=cfg.log_timings)

@@ -30,6 +30,7 @@ from framework.core.clock import VirtualClock
 from framework.core.errors import ConfigError, HriError, ValidationError
 from framework.core.events import GAZE_STRATEGIES
 from framework.core.numbers import format_number
+from framework.interaction.reward import reward_function
 from framework.robots.naoqi.errors import PasswordMissing
 from framework.robots.naoqi.url import PASSWORD_ENV
 from framework.runtime.operator import AUTONOMY_LEVELS
@@ -166,6 +167,16 @@ def register(subparsers: Any) -> None:
         "--decision-option fallback=random",
     )
     p.add_argument(
+        "--reward-option",
+        action="append",
+        default=[],
+        metavar="K=V",
+        help="change the run's reward (Eq. 1), which scores every decision: alpha (emotions) and/or "
+        "beta (gaze directions), each a JSON object of coefficients replacing the paper's, e.g. "
+        "--reward-option 'alpha={\"happy\": 8}'; the MPC plans with it too, unless its own "
+        "reward option is given",
+    )
+    p.add_argument(
         "--top",
         type=int,
         default=3,
@@ -231,6 +242,10 @@ def run(args: argparse.Namespace) -> int:
         if value is not None:
             options[name] = value
             flags[name] = flag
+    try:
+        reward = reward_function(parse_key_values(args.reward_option, "--reward-option") or None)
+    except ConfigError as exc:
+        raise ConfigError(f"--reward-option: {exc}") from None
     if robot_scheme(args.robot) is not None and (args.persona is not None or args.individual is not None):
         raise ConfigError(
             "--persona and --individual choose the simulated user; with --robot the person is "
@@ -262,6 +277,7 @@ def run(args: argparse.Namespace) -> int:
         robot=args.robot,
         robot_password_file=args.robot_password_file,
         robot_options=parse_key_values(args.robot_option, "--robot-option"),
+        reward=reward,
     )
     session = Session(cfg)
     try:

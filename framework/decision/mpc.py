@@ -6,9 +6,18 @@ At every decision point:
    ``bad``, ``neutral``, ``good``) to **every** candidate action in the current state, in one
    batched call over the candidate matrix (:func:`framework.interaction.features.candidate_matrix`);
 2. ``get_best_action`` - a cost function turns predictions into scores and the best is chosen;
-3. after the next round, ``apply_user_feedback`` computes the reward of Eq. 1
-   (:class:`framework.interaction.reward.RewardFunction`, coefficients configurable per user) from what
-   was observed before and after the action, and keeps the sample for adaptation.
+3. after the next round, ``apply_user_feedback`` receives the outcome: the reward of Eq. 1 the
+   *run* computed once from what was observed before and after the action (with the run's
+   coefficients, ``SessionConfig.reward``; :mod:`framework.decision.episode`) and the judge's
+   label, and keeps the sample for adaptation. It does not compute a reward itself.
+
+**The** ``reward`` **option** (a :class:`framework.interaction.reward.RewardFunction` or a mapping
+``{"alpha": {...}, "beta": {...}}`` replacing some of the paper's coefficients) is the reward the
+MPC *plans* with: the ``reward`` cost function and the ``levels`` objective's weights use it. It
+changes no reward the run reports (``FeedbackScored.reward``, the transcript, what adaptation
+learns from): those are the run's. Unset, the MPC plans with the reward the run provides (its
+own, the paper's by default). With the ``labels`` objective and the ``quality`` or ``p_good``
+cost (the default at H=1) it has no effect at all.
 
 **Cost functions** (:data:`COST_FUNCTIONS`, a plug-in kind: entry point group
 ``adaptive_hri.mpc_costs``; higher is better), built by the registry with ``cost_options``:
@@ -560,9 +569,9 @@ class MPCDecision(DecisionModule):
 
     ``model``: a model file path, a fitted :class:`UserModel`, or a function returning a model
     file, called in :meth:`setup` (a run passes its default model this way: the cached LightGBM
-    model, built on first use). ``reward``: a
+    model, built on first use). ``reward``: the reward it plans with (a
     :class:`RewardFunction` or a mapping ``{"alpha": {...}, "beta": {...}}`` of per-user
-    coefficients. ``cost`` and
+    coefficients; see the module docs: the run's reward is not changed by it). ``cost`` and
     ``cost_options``: the cost function and its options (module docs). ``adapt_strategy`` /
     ``adapt_options``: see :mod:`framework.learning.adaptation`.
     ``trust``: also load a pickled model file (it can run arbitrary code: only for files you

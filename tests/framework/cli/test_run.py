@@ -17,6 +17,8 @@ import pytest
 from framework.app.session import SessionConfig, run_session
 from framework.cli.main import main
 from framework.core.events import (
+    EMOTIONS,
+    GAZE_DIRECTIONS,
     ActionExecuted,
     ActivityFinished,
     ActivityStarted,
@@ -66,6 +68,43 @@ def test_job_interview_end_to_end(interview_log: Path) -> None:
     assert [f.action for f in feedback] == [d.action for d in decisions]
     assert all(f.label in ("good", "neutral", "bad") for f in feedback)
     assert [e.status for e in of(messages, ActivityFinished)] == ["completed"]
+
+
+def test_the_run_scores_with_its_own_reward_and_the_mpcs_only_plans(
+    small_model: Path, tmp_path: Path
+) -> None:
+    zero = [
+        "--reward-option",
+        f"alpha={json.dumps(dict.fromkeys(EMOTIONS, 0))}",
+        "--reward-option",
+        f"beta={json.dumps(dict.fromkeys(GAZE_DIRECTIONS, 0))}",
+    ]
+    runs = {
+        "paper": [],
+        "mpc reward": ["--decision-option", 'reward={"alpha": {"happy": 100}}'],
+        "run reward": zero,
+    }
+    logs = {}
+    for name, extra in runs.items():
+        logs[name] = tmp_path / f"{name.replace(' ', '_')}.jsonl"
+        argv = [
+            "run",
+            str(INTERVIEW),
+            "--model",
+            str(small_model),
+            "--seed",
+            "2",
+            "-q",
+            "--log",
+            str(logs[name]),
+        ]
+        assert main([*argv, *extra]) == 0
+    # at H=1 with the quality cost the MPC's reward changes nothing: the run scores with Eq. 1
+    assert logs["mpc reward"].read_bytes() == logs["paper"].read_bytes()
+    paper, zeroed = (read_log(logs[n]) for n in ("paper", "run reward"))
+    assert any(f.reward != 0 for f in of(paper, FeedbackScored))
+    assert [f.reward for f in of(zeroed, FeedbackScored)] == [0.0] * 12  # the run's coefficients
+    assert [d.action for d in of(zeroed, DecisionMade)] == [d.action for d in of(paper, DecisionMade)]
 
 
 def test_the_log_is_complete_and_ordered(interview_log: Path) -> None:
