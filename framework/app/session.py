@@ -17,7 +17,7 @@
   :attr:`SessionResult.error` holds that one line;
 * the **decision module** - ``DECISION_MODULES.build(name, decision_options, provided=...)``
   (:func:`make_decision_module`), the run providing ``seed``, ``bus``, ``clock``, ``person``,
-  the default model and ``reward`` to the modules that declare them; it is built
+  the default model, ``reporter`` and ``reward`` to the modules that declare them; it is built
   before anything runs, so a bad option fails first;
 * the **subscribers** - the live transcript (unless ``transcript=False``) and the JSON Lines
   event log (``log``);
@@ -275,8 +275,9 @@ def make_decision_module(
     """Build the registered decision module ``name`` with the user's ``options``.
 
     The run provides ``seed``, ``bus``, ``clock``, ``person``, the default user model (built
-    on first use, see :mod:`framework.app.bootstrap`) and its ``reward`` (the
-    one the run scores decisions with) to the modules that declare them.
+    on first use, see :mod:`framework.app.bootstrap`), its ``reporter`` (what the module tells
+    the user, e.g. the MPC's background compile, is not part of the event log) and its
+    ``reward`` (the one the run scores decisions with) to the modules that declare them.
     """
     model = functools.partial(default_model, reporter)
     provided: dict[str, Any] = {
@@ -286,6 +287,7 @@ def make_decision_module(
         "person": person,
         "model": model,
         "default_model": model,
+        "reporter": reporter,
         "reward": reward,
     }
     module = DECISION_MODULES.build(name, options, provided=provided)

@@ -123,8 +123,9 @@ import numpy as np
 
 from framework.core.clock import Clock
 from framework.core.errors import ConfigError
-from framework.core.events import LogMessage, ModelAdapted
+from framework.core.events import ModelAdapted
 from framework.core.registry import MPC_COSTS_GROUP, Plugin, Registry
+from framework.core.reporter import SILENT, Reporter
 from framework.decision.module import (
     Decision,
     DecisionContext,
@@ -572,7 +573,8 @@ class MPCDecision(DecisionModule):
     model, built on first use). ``reward``: the reward it plans with (a
     :class:`RewardFunction` or a mapping ``{"alpha": {...}, "beta": {...}}`` of per-user
     coefficients; see the module docs: the run's reward is not changed by it). ``cost`` and
-    ``cost_options``: the cost function and its options (module docs). ``adapt_strategy`` /
+    ``cost_options``: the cost function and its options (module docs). ``reporter``: where
+    its notices go (the background compile), provided by the run. ``adapt_strategy`` /
     ``adapt_options``: see :mod:`framework.learning.adaptation`.
     ``trust``: also load a pickled model file (it can run arbitrary code: only for files you
     made). ``compiled``:
@@ -613,6 +615,7 @@ class MPCDecision(DecisionModule):
         risk: float = 0.0,
         talk_rounds: int | None = None,
         level_model: LevelModel | None = None,
+        reporter: Reporter = SILENT,
     ) -> None:
         self.model = model
         self.horizon = horizon
@@ -638,6 +641,7 @@ class MPCDecision(DecisionModule):
         self.risk = risk
         self.talk_rounds = talk_rounds
         self.level_model = level_model
+        self.reporter = reporter
         # Every option is checked here, once: built by the registry, a bad value is one line
         # "decision module 'mpc': option 'horizon' must be ..." before the run starts.
         self._check_options()
@@ -683,9 +687,8 @@ class MPCDecision(DecisionModule):
         else:
             self.prepare()
         notices, self._notices = self._notices, []
-        if self.bus is not None:
-            for notice in notices:
-                await self.bus.publish(LogMessage(message=notice))
+        for notice in notices:  # the terminal's, not the event log's: a run's log is its seed's alone
+            self.reporter.message(notice)
 
     def prepare(self) -> None:
         """Load (or build) the model, the transition model and the adapter (blocking)."""
@@ -819,7 +822,7 @@ class MPCDecision(DecisionModule):
             from framework.learning.user_models.compiled import compile_in_background
 
             log_path = compile_in_background(path)
-            if log_path is not None:  # said on the bus when setup() is done (this may run in a thread)
+            if log_path is not None:  # reported when setup() is done (this may run in a thread)
                 self._notices.append(
                     "compiling the model's trees with lleaves in the background (lowest priority, one "
                     f"core) for faster decisions from the next run on; its log: {log_path}"

@@ -156,6 +156,33 @@ def test_job_interview_logs_are_byte_identical_compiled_or_not(
     assert logs["auto"].read_bytes() == logs["never"].read_bytes()
 
 
+def test_same_seed_same_log_whether_the_compiled_cache_is_cold_or_warm(
+    small: Any, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The first run with a fresh data dir starts the background compile and says so on the
+    terminal, not in the event log: its log is the same bytes as a later run's (from the cache)."""
+    monkeypatch.setenv("HRI_DATA_DIR", str(tmp_path / "data"))
+    model, _, meta = small
+    path = save_model(model, tmp_path / "small.hrimodel", meta)
+    started: list[Path] = []
+
+    def start_compiling(model_path: str | Path) -> Path:  # the process itself is not needed here
+        started.append(Path(model_path))
+        return tmp_path / "data" / "compiled" / "background.log"
+
+    monkeypatch.setattr(compiled_mod, "compile_in_background", start_compiling)
+    logs = [tmp_path / "cold.jsonl", tmp_path / "warm.jsonl"]
+    run = ["run", str(INTERVIEW), "--model", str(path), "--seed", "3", "-q"]
+    assert main([*run, "--log", str(logs[0])]) == 0
+    assert started == [path]
+    assert "compiling the model's trees with lleaves in the background" in capsys.readouterr().err
+    assert main(["compile-model", str(path)]) == 0  # what the background process does
+    assert main([*run, "--log", str(logs[1])]) == 0
+    assert started == [path]  # the second run scores with the cached compiled trees
+    assert "in the background" not in capsys.readouterr().err
+    assert logs[0].read_bytes() == logs[1].read_bytes()
+
+
 def test_compile_model_command(
     small: Any, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
