@@ -16,8 +16,10 @@
   ``cancelled``, a ``LogMessage`` at level ``error`` says in which talk and round, and
   :attr:`SessionResult.error` holds that one line; a robot that cannot take a talk's start state
   (a call hangs or fails) stops the run alike (an ``ErrorEvent``, the line, the talk ``failed``);
-* the **decision module** - ``DECISION_MODULES.get(name)`` called with the subset of
-  ``{seed, bus, clock, person, **decision_options}`` its signature accepts;
+* the **decision module** - ``DECISION_MODULES.build(name, decision_options, provided=...)``
+  (:func:`make_decision_module`), the run providing ``seed``, ``bus``, ``clock``, ``person``,
+  the default model, ``reporter`` and ``reward`` to the modules that declare them; it is built
+  before anything runs, so a bad option fails first;
 * the **subscribers** - the live transcript (unless ``transcript=False``) and the JSON Lines
   event log (``log``);
 * the **operator console** (``operator_console``, ``hri run --console``): a web page showing
@@ -108,6 +110,9 @@ class SessionConfig:
     variables: dict[str, Any] = field(default_factory=dict)
     #: Fix the robot's gaze strategy for every talk (None: drawn per talk from the seed).
     gaze_strategy: str | None = None
+    #: The reward of Eq. 1 the run scores every decision with (``FeedbackScored.reward``, the
+    #: transcript, what an adapting module learns from); decision modules that declare a
+    #: ``reward`` option plan with it unless their own option says otherwise.
     reward: RewardFunction = PAPER_REWARD
     #: Where the transcript goes (a rich Console on stdout by default).
     console: Console | None = None
@@ -269,11 +274,14 @@ def make_decision_module(
     person: str = "",
     options: dict[str, Any] | None = None,
     reporter: Reporter = SILENT,
+    reward: RewardFunction = PAPER_REWARD,
 ) -> DecisionModule:
     """Build the registered decision module ``name`` with the user's ``options``.
 
-    The run provides ``seed``, ``bus``, ``clock``, ``person`` and the default user model (built
-    on first use, see :mod:`framework.app.bootstrap`) to the modules that declare them.
+    The run provides ``seed``, ``bus``, ``clock``, ``person``, the default user model (built
+    on first use, see :mod:`framework.app.bootstrap`), its ``reporter`` (what the module tells
+    the user, e.g. the MPC's background compile, is not part of the event log) and its
+    ``reward`` (the one the run scores decisions with) to the modules that declare them.
     """
     model = functools.partial(default_model, reporter)
     provided: dict[str, Any] = {
@@ -283,6 +291,8 @@ def make_decision_module(
         "person": person,
         "model": model,
         "default_model": model,
+        "reporter": reporter,
+        "reward": reward,
     }
     module = DECISION_MODULES.build(name, options, provided=provided)
     if not isinstance(module, DecisionModule):
@@ -447,6 +457,18 @@ class Session:
         origin = "local" if cfg.broker is None else run_client_id(cfg)
         transport = make_transport(cfg.broker, origin)
         bus = self._bus = EventBus(clock, transport, origin=origin)
+        # built first (construction does no work): a bad decision option fails before anything
+        # runs or is logged
+        module = make_decision_module(
+            cfg.decision,
+            seed=cfg.seed,
+            bus=bus,
+            clock=clock,
+            person=cast.person,
+            options=cfg.decision_options,
+            reporter=cfg.reporter,
+            reward=cfg.reward,
+        )
         if cfg.log is not None:
             self.writer = EventLogWriter(cfg.log, timings=cfg.log_timings)
             self.writer.attach(bus)
@@ -468,15 +490,7 @@ class Session:
             await cast.robot.setup(bus, clock)  # a robot that cannot be reached fails here, first
             robot = cast.robot
             robot.on_lost(self._on_robot_lost)
-            decision = make_decision_module(
-                cfg.decision,
-                seed=cfg.seed,
-                bus=bus,
-                clock=clock,
-                person=person,
-                options=cfg.decision_options,
-                reporter=cfg.reporter,
-            )
+            decision = module  # set up (and shut down) from here on
             t_setup = time.perf_counter()
             await decision.setup()
             self.setup_s = time.perf_counter() - t_setup

@@ -5,7 +5,10 @@ from __future__ import annotations
 import json
 import os
 import re
-from collections.abc import Iterable, Mapping
+import sys
+from collections.abc import Iterable, Iterator, Mapping
+from contextlib import contextmanager
+from pathlib import Path
 from typing import Any
 
 from framework.core.errors import ConfigError
@@ -16,6 +19,19 @@ TRUST_HELP = (
     "load a pickled model file (old format, or a plugin model that is not plain data); "
     "this file can run arbitrary code: only for files you made"
 )
+
+
+def warn_if_pickle(path: Path) -> None:
+    """Say on stderr that the model file just written at ``path`` loads only with --trust-model
+    when its model had to be saved as a pickle (a plug-in model whose state is not plain data)."""
+    from framework.learning.user_models.files import read_header  # joblib: 'hri --help' stays fast
+
+    if read_header(path)["payload_format"] == "joblib":
+        print(
+            f"warning: {path} is a pickle (the model's state is not plain data); it loads only "
+            "with --trust-model",
+            file=sys.stderr,
+        )
 
 
 def parse_key_values(items: Iterable[str], flag: str) -> dict[str, Any]:
@@ -35,6 +51,28 @@ def parse_key_values(items: Iterable[str], flag: str) -> dict[str, Any]:
         except json.JSONDecodeError:
             out[key] = raw
     return out
+
+
+def name_flags(text: str, flags: Mapping[str, str]) -> str:
+    """A library message with the command-line flag named where it names an option the command
+    sets by that flag (``flags``: option name -> flag): ``option 'horizon'`` and `` horizon ``
+    become ``--horizon``."""
+    for name, flag in flags.items():
+        text = text.replace(f"option {name!r}", flag).replace(f" {name} ", f" {flag} ")
+    return text
+
+
+@contextmanager
+def errors_naming_flags(flags: Mapping[str, str]) -> Iterator[None]:
+    """A :class:`ConfigError` raised inside names ``flags`` instead of the options they set
+    (:func:`name_flags`)."""
+    try:
+        yield
+    except ConfigError as exc:
+        text = name_flags(str(exc), flags)
+        if text == str(exc):
+            raise
+        raise ConfigError(text) from None
 
 
 #: The environment variable a broker password may come from (instead of the command line).

@@ -19,12 +19,19 @@ from typing import Any
 
 from framework.app.robots import SIMULATED, robot_scheme
 from framework.cli.console import make_console
-from framework.cli.options import TRUST_HELP, add_password_file_option, broker_from_args, parse_key_values
+from framework.cli.options import (
+    TRUST_HELP,
+    add_password_file_option,
+    broker_from_args,
+    errors_naming_flags,
+    parse_key_values,
+)
 from framework.cli.reporting import RichReporter
 from framework.core.clock import VirtualClock
 from framework.core.errors import ConfigError, HriError, ValidationError
 from framework.core.events import GAZE_STRATEGIES
 from framework.core.numbers import format_number
+from framework.interaction.reward import reward_function
 from framework.robots.naoqi.errors import PasswordMissing
 from framework.robots.naoqi.url import PASSWORD_ENV
 from framework.runtime.operator import AUTONOMY_LEVELS
@@ -162,6 +169,16 @@ def register(subparsers: Any) -> None:
         "--decision-option fallback=random",
     )
     p.add_argument(
+        "--reward-option",
+        action="append",
+        default=[],
+        metavar="K=V",
+        help="change the run's reward (Eq. 1), which scores every decision: alpha (emotions) and/or "
+        "beta (gaze directions), each a JSON object of coefficients replacing the paper's, e.g. "
+        "--reward-option 'alpha={\"happy\": 8}'; the MPC plans with it too, unless its own "
+        "reward option is given",
+    )
+    p.add_argument(
         "--top",
         type=int,
         default=3,
@@ -217,23 +234,27 @@ def run(args: argparse.Namespace) -> int:
     from framework.app.session import Session, SessionConfig
 
     options: dict[str, Any] = parse_key_values(args.decision_option, "--decision-option")
-    if args.horizon is not None and args.horizon < 1:
-        raise ConfigError(f"--horizon must be at least 1 (got {args.horizon})")
+    flags: dict[str, str] = {}  # the decision options set by a flag: errors name the flag
     # the flags that are decision options: giving one both ways is an error, not a silent choice
-    for flag, key, value in (
-        ("--model", "model", args.model),
-        ("--trust-model", "trust", True if args.trust_model else None),
-        ("--horizon", "horizon", args.horizon),
-        ("--adapt", "adapt", True if args.adapt else None),
+    for name, flag, value in (
+        ("model", "--model", args.model),
+        ("trust", "--trust-model", True if args.trust_model else None),
+        ("horizon", "--horizon", args.horizon),
+        ("adapt", "--adapt", True if args.adapt else None),
     ):
         if value is None:
             continue
-        if key in options:
+        if name in options:
             raise ConfigError(
-                f"{flag} and --decision-option {key}={json.dumps(options[key])} both set the decision "
-                f"module's option {key!r}: give one of them"
+                f"{flag} and --decision-option {name}={json.dumps(options[name])} both set the decision "
+                f"module's option {name!r}: give one of them"
             )
-        options[key] = value
+        options[name] = value
+        flags[name] = flag
+    try:
+        reward = reward_function(parse_key_values(args.reward_option, "--reward-option") or None)
+    except ConfigError as exc:
+        raise ConfigError(f"--reward-option: {exc}") from None
     if robot_scheme(args.robot) is not None and (args.persona is not None or args.individual is not None):
         raise ConfigError(
             "--persona and --individual choose the simulated user; with --robot the person is "
@@ -265,6 +286,7 @@ def run(args: argparse.Namespace) -> int:
         robot=args.robot,
         robot_password_file=args.robot_password_file,
         robot_options=parse_key_values(args.robot_option, "--robot-option"),
+        reward=reward,
     )
     session = Session(cfg)
     try:
@@ -288,7 +310,8 @@ def run(args: argparse.Namespace) -> int:
                 file=sys.stderr,
             )
         return 1
-    result = session.run()
+    with errors_naming_flags(flags):  # the module is built (its options checked) as the run starts
+        result = session.run()
     if session.transcript is not None:
         session.transcript.print_summary()
     rounds = sum(t.rounds for t in result.outcomes)

@@ -17,6 +17,8 @@ import pytest
 from framework.app.session import SessionConfig, run_session
 from framework.cli.main import main
 from framework.core.events import (
+    EMOTIONS,
+    GAZE_DIRECTIONS,
     ActionExecuted,
     ActivityFinished,
     ActivityStarted,
@@ -66,6 +68,43 @@ def test_job_interview_end_to_end(interview_log: Path) -> None:
     assert [f.action for f in feedback] == [d.action for d in decisions]
     assert all(f.label in ("good", "neutral", "bad") for f in feedback)
     assert [e.status for e in of(messages, ActivityFinished)] == ["completed"]
+
+
+def test_the_run_scores_with_its_own_reward_and_the_mpcs_only_plans(
+    small_model: Path, tmp_path: Path
+) -> None:
+    zero = [
+        "--reward-option",
+        f"alpha={json.dumps(dict.fromkeys(EMOTIONS, 0))}",
+        "--reward-option",
+        f"beta={json.dumps(dict.fromkeys(GAZE_DIRECTIONS, 0))}",
+    ]
+    runs = {
+        "paper": [],
+        "mpc reward": ["--decision-option", 'reward={"alpha": {"happy": 100}}'],
+        "run reward": zero,
+    }
+    logs = {}
+    for name, extra in runs.items():
+        logs[name] = tmp_path / f"{name.replace(' ', '_')}.jsonl"
+        argv = [
+            "run",
+            str(INTERVIEW),
+            "--model",
+            str(small_model),
+            "--seed",
+            "2",
+            "-q",
+            "--log",
+            str(logs[name]),
+        ]
+        assert main([*argv, *extra]) == 0
+    # at H=1 with the quality cost the MPC's reward changes nothing: the run scores with Eq. 1
+    assert logs["mpc reward"].read_bytes() == logs["paper"].read_bytes()
+    paper, zeroed = (read_log(logs[n]) for n in ("paper", "run reward"))
+    assert any(f.reward != 0 for f in of(paper, FeedbackScored))
+    assert [f.reward for f in of(zeroed, FeedbackScored)] == [0.0] * 12  # the run's coefficients
+    assert [d.action for d in of(zeroed, DecisionMade)] == [d.action for d in of(paper, DecisionMade)]
 
 
 def test_the_log_is_complete_and_ordered(interview_log: Path) -> None:
@@ -351,7 +390,53 @@ def test_talks_lifecycle_and_filtered_kwargs(tmp_path: Path) -> None:
 
 def test_decision_options_the_module_does_not_take_are_an_error(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["run", str(INTERVIEW), "--decision", "random", "--horizon", "2", "-q"]) == 2
-    assert "does not take option 'horizon'" in capsys.readouterr().err
+    assert "decision module 'random' does not take --horizon (it takes: seed)" in capsys.readouterr().err
+    assert main(["run", str(INTERVIEW), "--decision", "random", "--decision-option", "horizon=2", "-q"]) == 2
+    assert "decision module 'random' does not take option 'horizon'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("given", "message"),
+    [
+        (["--horizon", "0"], "decision module 'mpc': --horizon must be at least 1 (got 0)"),
+        (
+            ["--decision-option", "horizon=0"],
+            "decision module 'mpc': option 'horizon' must be at least 1 (got 0)",
+        ),
+        (
+            ["--decision-option", "horizon=1.5"],
+            "decision module 'mpc': option 'horizon' must be an integer (got 1.5)",
+        ),
+        (
+            ["--decision-option", "discount=0"],
+            "decision module 'mpc': option 'discount' must be in (0, 1] (got 0)",
+        ),
+        (
+            ["--decision-option", "beam_width=0"],
+            "decision module 'mpc': option 'beam_width' must be an integer of at least 1, or None to search "
+            "exhaustively (got 0)",
+        ),
+        (
+            ["--decision-option", "objective=deep"],
+            "decision module 'mpc': option 'objective' must be one of auto, labels, levels (got 'deep')",
+        ),
+        (
+            ["--decision-option", "risk=-1"],
+            "decision module 'mpc': option 'risk' must be a number >= 0 (got -1)",
+        ),
+        (
+            ["--decision-option", "talk_rounds=0"],
+            "decision module 'mpc': option 'talk_rounds' must be an integer of at least 1 (got 0)",
+        ),
+    ],
+)
+def test_mpc_options_are_checked_once_by_the_module_and_the_cli_names_its_flags(
+    given: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    log = tmp_path / "run.jsonl"
+    assert main(["run", str(INTERVIEW), *given, "-q", "--log", str(log)]) == 2
+    assert capsys.readouterr().err.strip() == f"error: {message}"
+    assert not log.exists()  # the module is built before anything runs or is logged
 
 
 @pytest.mark.parametrize("sig,code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
