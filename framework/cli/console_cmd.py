@@ -10,11 +10,18 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import contextlib
-import signal
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+from framework.core.errors import ConfigError, HriError
+from framework.core.signals import on_stop_signal
+from framework.runtime.console.config import ConsoleConfig, parse_bind, require_web_stack
+from framework.runtime.console.script_tree import script_tree
+
+if TYPE_CHECKING:
+    from framework.runtime.console.replay import ReplayLog
+    from framework.runtime.console.server import ConsoleServer
 
 CONSOLE_DEFAULT = "127.0.0.1:8765"
 
@@ -52,15 +59,14 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from framework.core.errors import ConfigError
-    from framework.runtime.console.config import ConsoleConfig, parse_bind, require_web_stack
-
     require_web_stack()
     try:
         host, port = parse_bind(args.bind)
     except ConfigError as exc:
         raise ConfigError(f"--bind: {exc}") from None
-    from framework.runtime.console.replay import ReplayLog
+    from framework.runtime.console.replay import ReplayLog  # keeps `hri --help` fast: numpy, rich
+
+    # optional: the console's web stack (uvicorn, starlette)
     from framework.runtime.console.server import ConsoleServer
 
     log = ReplayLog.load(args.log)  # EventLogError names FILE:LINE of every broken line
@@ -76,11 +82,8 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _tree(log: Any, script: Path | None) -> dict[str, Any]:
+def _tree(log: ReplayLog, script: Path | None) -> dict[str, Any]:
     """The script tree: ``script``, else the log's script if it is at hand, else the log's steps."""
-    from framework.core.errors import HriError
-    from framework.runtime.console.script_tree import script_tree
-
     path = script if script is not None else (Path(log.script_file()) if log.script_file() else None)
     if path is None:
         return dict(log.flat_tree())
@@ -88,7 +91,7 @@ def _tree(log: Any, script: Path | None) -> dict[str, Any]:
         if script is not None:
             print(f"warning: {path}: no such file; showing the steps of the log", file=sys.stderr)
         return dict(log.flat_tree())
-    from framework.dsl.loader import load_script
+    from framework.dsl.loader import load_script  # keeps `hri --help` fast: jsonschema, yaml
 
     try:
         return script_tree(load_script(path))
@@ -101,19 +104,17 @@ def _tree(log: Any, script: Path | None) -> dict[str, Any]:
         return dict(log.flat_tree())
 
 
-async def _serve(console: Any) -> None:
-    """Serve until Ctrl-C / SIGTERM."""
+async def _serve(console: ConsoleServer) -> None:
+    """Serve until Ctrl-C / SIGTERM (every one of them: the console stops quickly)."""
+    # optional: the console's web stack (uvicorn, starlette)
     from framework.runtime.console.server import console_banner
 
     stop = asyncio.Event()
-    loop = asyncio.get_running_loop()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        with contextlib.suppress(NotImplementedError, RuntimeError, ValueError):
-            loop.add_signal_handler(sig, stop.set)
-    await console.start()
-    print(console_banner(console), file=sys.stderr, flush=True)
-    print("serving until Ctrl-C", file=sys.stderr, flush=True)
-    try:
-        await stop.wait()
-    finally:
-        await console.stop()
+    with on_stop_signal(asyncio.get_running_loop(), lambda signum: stop.set(), once=False):
+        await console.start()
+        print(console_banner(console), file=sys.stderr, flush=True)
+        print("serving until Ctrl-C", file=sys.stderr, flush=True)
+        try:
+            await stop.wait()
+        finally:
+            await console.stop()

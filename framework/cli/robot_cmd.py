@@ -9,13 +9,15 @@ cleanly (connected runs see the robot disconnect) and prints one summary line.
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
 from framework.core.errors import ConfigError
+from framework.core.signals import record_stop_signals
+from framework.robots.naoqi.bridge import import_qi
+from framework.robots.naoqi.errors import one_line
 
 LISTEN_EXPECTED = (
     "expected tcp://HOST:PORT (a stand-in cannot serve tcps: libqi-python cannot set a certificate)"
@@ -91,9 +93,7 @@ def check_listen(url: str) -> str:
 
 
 def serve(args: argparse.Namespace) -> int:
-    from framework.robots.naoqi.bridge import import_qi
-    from framework.robots.naoqi.errors import one_line
-    from simulator.standin import SimulatedPersonDriver, StandInRobot
+    from simulator.standin import SimulatedPersonDriver, StandInRobot  # keeps `hri --help` fast
 
     listen = check_listen(args.listen)
     if not args.speed > 0:
@@ -102,10 +102,7 @@ def serve(args: argparse.Namespace) -> int:
     driver = SimulatedPersonDriver(args.persona, args.individual, args.seed)  # a bad persona fails here
     robot = StandInRobot(driver, speed=args.speed, record=args.record, omit=tuple(args.omit))
     stopped: list[int] = []  # the handler only appends: no lock that the interrupted code may hold
-    previous = {
-        sig: signal.signal(sig, lambda signum, _frame: stopped.append(signum))
-        for sig in (signal.SIGINT, signal.SIGTERM)
-    }
+    restore_signals = record_stop_signals(stopped)
     try:
         try:
             url = robot.start(listen)
@@ -121,8 +118,7 @@ def serve(args: argparse.Namespace) -> int:
             time.sleep(0.5)
     finally:
         robot.stop()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+        restore_signals()
     print(
         f"stand-in stopped: {len(robot.calls)} NAOqi calls, {len(robot.questions)} questions answered",
         flush=True,

@@ -1,6 +1,6 @@
 """Stop signals (SIGINT, SIGTERM), handled in one place for every command.
 
-Two situations, two helpers:
+Three situations, three helpers:
 
 * synchronous code (start-up, ``hri generate``, ``hri reproduce``, building the default model):
   :func:`stop_signals_raise` makes both signals raise :class:`Interrupted` in the main thread,
@@ -9,7 +9,11 @@ Two situations, two helpers:
 * an asyncio loop (a session, the decision service, the perception pipeline):
   :func:`on_stop_signal` calls a callback on the first signal (stop cleanly: the talk ends as
   ``cancelled``, the service answers what it has and prints its counters); the handlers are
-  then removed, so a second signal falls back to :func:`stop_signals_raise` and interrupts hard.
+  then removed, so a second signal falls back to :func:`stop_signals_raise` and interrupts hard;
+* a main thread that only waits while other threads do the work (``hri robot serve``: libqi's
+  threads serve the stand-in robot): :func:`record_stop_signals` appends each signal to a list
+  that the waiting loop polls, and does nothing else, so the handler never takes a lock that the
+  interrupted code may hold.
 
 Worker processes never handle these signals: they die with their parent
 (:mod:`framework.core.workers`).
@@ -23,7 +27,7 @@ import sys
 import threading
 from collections.abc import Callable, Iterator
 from types import FrameType
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # only for annotations: `hri --help` does not import asyncio
     import asyncio
@@ -70,6 +74,21 @@ def stop_signals_raise() -> Iterator[None]:
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)  # type: ignore[arg-type]
+
+
+def record_stop_signals(stopped: list[int]) -> Callable[[], None]:
+    """From now on SIGINT and SIGTERM only append their number to ``stopped`` (main thread only:
+    elsewhere nothing is installed). Returns the function that puts the previous handlers back."""
+    previous: dict[signal.Signals, Any] = {}
+    if threading.current_thread() is threading.main_thread():
+        for sig in STOP_SIGNALS:
+            previous[sig] = signal.signal(sig, lambda signum, _frame: stopped.append(signum))
+
+    def restore() -> None:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+    return restore
 
 
 @contextlib.contextmanager

@@ -5,8 +5,11 @@ anything reaches the planner, bounded queues for slow browsers, access control."
 from __future__ import annotations
 
 import asyncio
+import os
 import signal
 import socket
+import subprocess
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -24,7 +27,8 @@ from framework.runtime.console.replay import ReplayLog
 from framework.runtime.console.server import ConsoleServer
 from framework.runtime.event_log import read_log
 from framework.runtime.operator import Proposal
-from tests.support.console_kit import WsClient, recorded_run, run
+from tests.support.console_kit import DEADLINE_S, WsClient, recorded_run, run
+from tests.support.paths import REPO_ROOT
 
 LOOK_AT = ActionSpec(
     "look_at",
@@ -462,3 +466,28 @@ def test_off_loopback_every_request_and_websocket_needs_the_token() -> None:
                 await WsClient.open(ws_url(local), origin="http://evil.example")
 
     run(body())
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_hri_console_serves_a_log_until_a_stop_signal(two_talks: Path, sig: signal.Signals) -> None:
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "framework.cli.main", "console", str(two_talks), "--bind", "127.0.0.1:0"],
+        cwd=REPO_ROOT,
+        env=dict(os.environ, PYTHONUNBUFFERED="1"),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert proc.stderr is not None
+        banner, serving = proc.stderr.readline(), proc.stderr.readline()
+        assert banner.startswith("operator console: http://127.0.0.1:"), banner
+        assert serving == "serving until Ctrl-C\n"
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=DEADLINE_S)
+        assert proc.returncode == 0, err
+        assert "Traceback" not in err
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
