@@ -29,6 +29,7 @@ from framework.core.locks import file_lock
 from framework.core.paths import data_dir
 from framework.core.reporter import SILENT, Reporter
 from framework.interaction.features import FEATURE_SCHEMA_VERSION
+from framework.learning.dataset import Dataset, read_dataset, write_dataset
 
 DEFAULT_SIMS = 3000
 DEFAULT_PERSONA = "talkative"
@@ -50,7 +51,7 @@ def default_model_path(
 
 
 def _valid(path: Path) -> bool:
-    from framework.learning.user_models import read_header
+    from framework.learning.user_models import read_header  # heavy: sklearn, lightgbm
 
     if not path.is_file():
         return False
@@ -102,15 +103,13 @@ def ensure_default_model(
 
 def _ensure_dataset(
     path: Path, *, n_sims: int, persona: str, seed: int, reporter: Reporter, workers: int | None
-) -> Any:
-    from framework.learning.dataset import read_dataset, write_dataset
-
+) -> Dataset:
     if path.is_file():
         try:
             return read_dataset(path)
         except HriError:
             pass  # a damaged cache file: regenerate it
-    from simulator.batch.datasets import generate_dataset
+    from simulator.batch.datasets import generate_dataset  # heavy: durable_rules, only on a first run
 
     reporter.message(
         f"no base dataset cached yet: generating {n_sims} simulated talks ({persona}) into {path}"
@@ -122,10 +121,17 @@ def _ensure_dataset(
 
 
 def _train_default(
-    ds: Any, ds_path: Path, out: Path, *, model: str, params: dict[str, Any], seed: int, reporter: Reporter
+    ds: Dataset,
+    ds_path: Path,
+    out: Path,
+    *,
+    model: str,
+    params: dict[str, Any],
+    seed: int,
+    reporter: Reporter,
 ) -> None:
-    from framework.learning.training import train_model
-    from framework.learning.user_models import save_model
+    from framework.learning.training import train_model  # heavy: sklearn, lightgbm
+    from framework.learning.user_models import save_model  # heavy: sklearn, lightgbm
 
     result = train_model(ds, model, params, seed=seed, source=str(ds_path), reporter=reporter)
     save_model(result.model, out, result.metadata)  # atomic

@@ -24,10 +24,11 @@ from typing import TYPE_CHECKING, Any
 
 from framework.core.errors import ConfigError
 from framework.interaction.robot import ROBOTS, RobotBackend
+from simulator.live.participant import SimulatedParticipant
+from simulator.live.pepper import SimulatedPepper
 
 if TYPE_CHECKING:
     from framework.decision.episode import Judge
-    from simulator.live.participant import SimulatedParticipant
 
 #: The simulated robot (the default of ``hri run --robot``).
 SIMULATED = "sim"
@@ -84,8 +85,7 @@ def make_cast(
             raise ConfigError(
                 "a robot password file and robot options need a robot URL (the simulated Pepper takes none)"
             )
-        from simulator.live.participant import SimulatedParticipant
-        from simulator.live.pepper import SimulatedPepper
+        # heavy: durable_rules (the simulated user's expert system), only a simulated run needs it
         from simulator.user.persona_user import create_user
 
         user = create_user(persona, individual, seed)  # a bad persona fails before the run

@@ -46,10 +46,11 @@ import random
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from framework.app.bootstrap import ensure_default_model
 from framework.app.robots import SIMULATED, Cast, make_cast
 from framework.core.bus import EventBus
 from framework.core.clock import Clock, VirtualClock, WallClock
@@ -62,19 +63,21 @@ from framework.core.topics import segment_problem, unique_id
 from framework.core.transport import InProcessTransport, Transport
 from framework.decision.module import DECISION_MODULES, DecisionModule
 from framework.decision.service import reply_topic
+from framework.dsl.loader import load_script
+from framework.dsl.script import ActivityScript, DoStep, walk_steps
 from framework.interaction.reward import PAPER_REWARD, RewardFunction
 from framework.interaction.robot import RobotBackend
+from framework.runtime.console.config import ConsoleConfig, require_web_stack
 from framework.runtime.event_log import EventLogWriter
+from framework.runtime.planner import Planner, TalkResult
+from framework.runtime.transcript import Transcript
 from framework.runtime.world_state import WorldState
 
 if TYPE_CHECKING:
     from rich.console import Console
 
-    from framework.dsl.script import ActivityScript
     from framework.mqtt.broker_url import BrokerUrl
-    from framework.runtime.console.config import ConsoleConfig
     from framework.runtime.console.server import ConsoleServer
-    from framework.runtime.planner import TalkResult
     from simulator.live.participant import SimulatedParticipant
 
 log = logging.getLogger("adaptive_hri.session")
@@ -214,7 +217,7 @@ def make_transport(broker: str | BrokerUrl | None, client_id: str | None = None)
     if broker is None:
         return InProcessTransport()
     try:
-        from framework.mqtt.transport import MqttTransport
+        from framework.mqtt.transport import MqttTransport  # optional: aiomqtt, only MQTT runs need it
     except ModuleNotFoundError as exc:
         if exc.name == "framework.mqtt.transport":
             raise ConfigError(
@@ -251,8 +254,6 @@ def load_action_modules(specs: list[str]) -> None:
 def default_model(reporter: Reporter = SILENT) -> Path:
     """The default user model file, generated and trained on first use (see
     :mod:`framework.app.bootstrap`); what a run gives decision modules that take a ``model``."""
-    from framework.app.bootstrap import ensure_default_model
-
     return ensure_default_model(reporter)
 
 
@@ -288,11 +289,9 @@ def make_decision_module(
     return module
 
 
-def script_gaze_strategy(script: Any) -> str | None:
+def script_gaze_strategy(script: ActivityScript) -> str | None:
     """The gaze strategy the script's main flow sets with a literal ``gaze_strategy`` step, if any."""
-    from framework.dsl.script import DoStep, walk_steps
-
-    for step in walk_steps(list(getattr(script, "steps", []))):
+    for step in walk_steps(list(script.steps)):
         if isinstance(step, DoStep) and step.action == "gaze_strategy":
             value = step.params.get("strategy")
             literal = value if isinstance(value, str) else getattr(value, "source", None)
@@ -312,10 +311,10 @@ class Session:
         self.outcomes: list[TalkOutcome] = []
         self.gaze_strategies: list[str] = []
         self.writer: EventLogWriter | None = None
-        self.transcript: Any = None
+        self.transcript: Transcript | None = None
         self.clock: Clock | None = None
         self._talks_task: asyncio.Task[None] | None = None
-        self._planner: Any = None
+        self._planner: Planner | None = None
         self._robot_stop: asyncio.Task[None] | None = None
         self._bus: EventBus | None = None
         self.cast: Cast | None = None
@@ -340,8 +339,6 @@ class Session:
                 f"gaze strategy {cfg.gaze_strategy!r} is not one of {', '.join(GAZE_STRATEGIES)}"
             )
         load_action_modules(cfg.actions_modules)
-        from framework.dsl.loader import load_script
-
         script = load_script(cfg.script)
         for name in cfg.variables:
             problem = script.unknown_variable(name)
@@ -358,8 +355,6 @@ class Session:
             options=cfg.robot_options,
         )
         if cfg.operator_console is not None:
-            from framework.runtime.console.config import require_web_stack
-
             require_web_stack()
         self.script = script
         return script
@@ -426,7 +421,7 @@ class Session:
             self._bus.publish_nowait(LogMessage(level="error", message=f"run stopped: {self.error}"))
         self._stop_talks()
 
-    async def _main(self, script: Any, clock: Clock) -> None:
+    async def _main(self, script: ActivityScript, clock: Clock) -> None:
         cfg = self.config
         assert self.cast is not None, "prepare() builds the cast"
         cast = self.cast
@@ -439,8 +434,6 @@ class Session:
             self.writer = EventLogWriter(cfg.log, timings=cfg.log_timings)
             self.writer.attach(bus)
         if cfg.transcript:
-            from framework.runtime.transcript import Transcript
-
             self.transcript = Transcript(cfg.console, top=cfg.transcript_top)
             self.transcript.attach(bus)
         robot: RobotBackend | None = None
@@ -523,9 +516,10 @@ class Session:
                 )
                 await self.operator_console.stop()  # the pages keep the final state
 
-    async def _open_console(self, config: ConsoleConfig, bus: EventBus, script: Any, clock: Clock) -> None:
-        from dataclasses import replace
-
+    async def _open_console(
+        self, config: ConsoleConfig, bus: EventBus, script: ActivityScript, clock: Clock
+    ) -> None:
+        # optional: the console's web stack (uvicorn, starlette), only with the operator console
         from framework.runtime.console.server import console_banner, open_live_console
 
         self.operator_console = await open_live_console(
@@ -535,7 +529,7 @@ class Session:
 
     async def _talks(
         self,
-        script: Any,
+        script: ActivityScript,
         bus: EventBus,
         clock: Clock,
         robot: RobotBackend,
@@ -557,7 +551,7 @@ class Session:
 
     async def _run_talks(
         self,
-        script: Any,
+        script: ActivityScript,
         bus: EventBus,
         clock: Clock,
         robot: RobotBackend,
@@ -568,8 +562,6 @@ class Session:
         fixed: str | None,
         advance: Callable[[], None],
     ) -> None:
-        from framework.runtime.planner import Planner
-
         cfg = self.config
         assert self.cast is not None
         for talk in range(cfg.talks):

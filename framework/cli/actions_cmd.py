@@ -60,7 +60,7 @@ def describe_parameters(schema: dict[str, Any]) -> str:
 
 
 def action_records() -> list[dict[str, Any]]:
-    from actions import ACTIONS
+    from actions import ACTIONS  # registers every built-in action: only to list them
 
     return [
         {
@@ -75,14 +75,14 @@ def action_records() -> list[dict[str, Any]]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from framework.app.session import load_action_modules
+    from framework.app.session import load_action_modules  # keeps `hri --help` fast (jsonschema, rich)
 
     load_action_modules(list(args.actions))
     records = action_records()
     if args.json:
         print(json.dumps(records, indent=2, sort_keys=True))
         return 0
-    from rich.table import Table
+    from rich.table import Table  # heavy: rich (not for --json)
 
     console = make_console()
     table = Table(show_edge=False, title=f"{len(records)} registered actions", title_justify="left")

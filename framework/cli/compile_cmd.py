@@ -16,7 +16,9 @@ import time
 from pathlib import Path
 from typing import Any
 
+from framework.app.bootstrap import ensure_default_model
 from framework.cli.console import make_console
+from framework.cli.reporting import RichReporter
 from framework.core.errors import ConfigError
 
 
@@ -40,8 +42,8 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from framework.learning.user_models import load_model
-    from framework.learning.user_models.compiled import (
+    from framework.learning.user_models import load_model  # heavy: sklearn, lightgbm
+    from framework.learning.user_models.compiled import (  # heavy: lightgbm, lleaves
         CompiledLightGBM,
         compiled_cache_dir,
         lleaves_available,
@@ -52,9 +54,6 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("lleaves is not importable (pip install lleaves 'llvmlite<0.45')")
     path = args.model
     if path is None:
-        from framework.app.bootstrap import ensure_default_model
-        from framework.cli.reporting import RichReporter
-
         path = ensure_default_model(RichReporter(err, enabled=not args.background))
     if args.background:  # never in the way of a run: the lowest priority, one core
         os.nice(19)

@@ -23,7 +23,7 @@ PLAIN_RULE_WIDTH = 80
 def make_console(*, stderr: bool = False, highlight: bool = False) -> Console:
     """A console on stdout (or stderr): rich's on a terminal, plain and unwrapped otherwise."""
     from rich.console import Console  # heavy: imported only by the commands that print with rich
-    from rich.rule import Rule
+    from rich.rule import Rule  # heavy: rich
 
     class _PlainConsole(Console):
         def rule(

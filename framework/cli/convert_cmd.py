@@ -33,7 +33,7 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from framework.learning.user_models.files import convert_model, read_header
+    from framework.learning.user_models.files import convert_model, read_header  # heavy: sklearn, lightgbm
 
     if args.out.resolve() == args.model.resolve():
         raise ConfigError("hri convert-model: --out must be a new file, not OLD itself")

@@ -12,10 +12,16 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from framework.cli.console import make_console
+from framework.cli.reporting import RichReporter
 from framework.core.errors import ConfigError
+
+if TYPE_CHECKING:
+    from rich.console import Console
+
+    from framework.experiments.common import Protocol
 
 EXPERIMENT_HELP: dict[str, str] = {
     "compare": "Tables 2-5: every user model x outlier removal, held-out accuracy / F1, training time, size",
@@ -222,9 +228,9 @@ def _flag(dest: str) -> str:
     return "--" + dest.replace("_", "-")
 
 
-def protocol_from_args(args: argparse.Namespace) -> Any:
+def protocol_from_args(args: argparse.Namespace) -> Protocol:
     """The protocol: the paper's (or --quick's) counts with the options given."""
-    from framework.experiments.common import PAPER, QUICK, ProtocolError
+    from framework.experiments.common import PAPER, QUICK, ProtocolError  # keeps `hri --help` fast
 
     base = QUICK if getattr(args, "quick", False) else PAPER
     options = _options(args)
@@ -244,9 +250,9 @@ def _protocol_given(args: argparse.Namespace) -> bool:
     )
 
 
-def _validated(p: Any) -> Any:
+def _validated(p: Protocol) -> Protocol:
     """Unknown model names fail before any work starts (ConfigError lists the known ones)."""
-    from framework.learning.user_models import USER_MODELS
+    from framework.learning.user_models import USER_MODELS  # heavy: sklearn, lightgbm
 
     for m in (*p.models, *p.adapt_models, p.horizon_model):
         USER_MODELS.get(m)
@@ -263,9 +269,8 @@ def execute(names: list[str] | None, args: argparse.Namespace, command: str) -> 
     console = make_console(stderr=True, highlight=True)
     if args.render_only:
         return _render_only(names, args, console)
-    from framework.cli.reporting import RichReporter
-    from framework.experiments.experiment import NAMES
-    from framework.experiments.suite import run_experiments
+    from framework.experiments.experiment import NAMES  # keeps `hri --help` fast
+    from framework.experiments.suite import run_experiments  # keeps `hri --help` fast
 
     path, entry = run_experiments(
         list(NAMES) if names is None else names,
@@ -281,8 +286,8 @@ def execute(names: list[str] | None, args: argparse.Namespace, command: str) -> 
     return 0
 
 
-def _render_only(names: list[str] | None, args: argparse.Namespace, console: Any) -> int:
-    from framework.experiments.suite import render_experiments, saved_experiments
+def _render_only(names: list[str] | None, args: argparse.Namespace, console: Console) -> int:
+    from framework.experiments.suite import render_experiments, saved_experiments  # keeps `hri --help` fast
 
     if names is None:
         names = saved_experiments(args.out)

@@ -14,6 +14,8 @@ from typing import Any
 
 from framework.cli.console import make_console
 from framework.core.errors import ConfigError
+from framework.interaction.features import split_sample
+from framework.learning.dataset import read_dataset
 
 
 def register(subparsers: Any) -> None:
@@ -47,8 +49,6 @@ def _fmt_shares(d: Any) -> str:
 
 
 def _row(spec: str) -> tuple[Any, str, str]:
-    from framework.learning.dataset import read_dataset
-
     path_s, sep, line_s = spec.rpartition(":")
     if not sep or not line_s.isdigit():
         raise ConfigError(f"--sample-row {spec!r}: expected FILE:LINE (LINE >= 2; line 1 is the header)")
@@ -60,12 +60,11 @@ def _row(spec: str) -> tuple[Any, str, str]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rich.markup import escape
+    from rich.markup import escape  # heavy: rich
 
-    from framework.interaction.features import split_sample
-    from simulator.batch.datasets import replay_simulation
-    from simulator.behaviour.persona import load_persona
-    from simulator.expert_system.engine import engine_for, persona_rules
+    from simulator.batch.datasets import replay_simulation  # heavy: durable_rules
+    from simulator.behaviour.persona import load_persona  # heavy: jsonschema
+    from simulator.expert_system.engine import engine_for, persona_rules  # heavy: durable_rules
 
     console = make_console()
     row: tuple[Any, str, str] | None = None

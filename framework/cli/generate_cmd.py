@@ -10,11 +10,16 @@ from __future__ import annotations
 import argparse
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from framework.cli.console import make_console
 from framework.cli.options import parse_key_values
+from framework.cli.reporting import RichReporter
 from framework.core.errors import ConfigError
+from framework.decision.module import DECISION_MODULES
+
+if TYPE_CHECKING:
+    from simulator.batch.datasets import ModulePolicyFactory
 
 
 def register(subparsers: Any) -> None:
@@ -72,23 +77,21 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from framework.decision.module import DECISION_MODULES
+    # heavy: durable_rules
     from simulator.batch.datasets import ModulePolicyFactory, UnfinishedRunError, generate_dataset
 
     if args.workers is not None and args.workers < 1:
         raise ConfigError("--workers must be at least 1")
-    policy: Any = None
+    policy: ModulePolicyFactory | None = None
     if args.policy != "random" or args.policy_option:
         DECISION_MODULES.get(args.policy)  # ConfigError naming the known modules
-        from framework.app.session import default_model
+        from framework.app.session import default_model  # keeps `hri --help` fast (jsonschema, rich)
 
         policy = ModulePolicyFactory(
             args.policy,
             parse_key_values(args.policy_option, "--policy-option"),
             provided={"model": default_model},
         )
-    from framework.cli.reporting import RichReporter
-
     console = make_console(stderr=True, highlight=True)
     t0 = time.perf_counter()
     stats: dict[str, Any] = {}

@@ -9,13 +9,22 @@ which publishes ``HeadMoved`` commands for the robot's head.
 from __future__ import annotations
 
 import argparse
+import asyncio
 import json
 import sys
 from pathlib import Path
 from typing import Any
 
 from framework.cli.options import add_password_file_option, broker_from_args
+from framework.core.bus import EventBus
+from framework.core.clock import WallClock
 from framework.core.errors import ConfigError
+from framework.core.events import Message
+from framework.core.registry import load_module
+from framework.core.signals import on_stop_signal
+from framework.core.transport import InProcessTransport, Transport
+from framework.perception.face_tracking import FaceFollower
+from framework.perception.interfaces import make_emotion_recognizer
 
 
 def register(subparsers: Any) -> None:
@@ -66,15 +75,8 @@ def register(subparsers: Any) -> None:
 
 
 def perceive(args: argparse.Namespace) -> int:
-    from framework.core.bus import EventBus
-    from framework.core.clock import WallClock
-    from framework.core.registry import load_module
-    from framework.core.signals import on_stop_signal
-    from framework.core.transport import InProcessTransport, Transport
-    from framework.perception.camera import open_source
-    from framework.perception.face_tracking import FaceFollower
-    from framework.perception.interfaces import make_emotion_recognizer
-    from framework.perception.pipeline import PerceptionPipeline
+    from framework.perception.camera import open_source  # heavy: OpenCV
+    from framework.perception.pipeline import PerceptionPipeline  # heavy: OpenCV
 
     if args.max_frames is not None and args.max_frames < 1:
         raise ConfigError(f"--max-frames must be at least 1 (got {args.max_frames})")
@@ -83,7 +85,7 @@ def perceive(args: argparse.Namespace) -> int:
     emotion = make_emotion_recognizer(args.emotion) if args.emotion else None
     transport: Transport = InProcessTransport()
     if args.broker:
-        from framework.mqtt.transport import MqttTransport
+        from framework.mqtt.transport import MqttTransport  # optional: aiomqtt, only with a broker
 
         transport = MqttTransport(
             broker_from_args(args.broker, args.password_file),
@@ -96,13 +98,11 @@ def perceive(args: argparse.Namespace) -> int:
     result: dict[str, Any] = {}
 
     async def main() -> None:
-        import asyncio
-
         bus = EventBus(clock, transport, origin="hri-perceive" if not args.broker else "local")
         pipeline.bus = bus
         if not args.quiet:
 
-            def show(message: Any) -> None:
+            def show(message: Message) -> None:
                 print(
                     json.dumps(
                         {

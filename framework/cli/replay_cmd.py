@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from framework.cli.console import make_console
+from framework.runtime.event_log import read_log
 
 
 def register(subparsers: Any) -> None:
@@ -31,8 +32,7 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from framework.runtime.event_log import read_log
-    from framework.runtime.transcript import Transcript
+    from framework.runtime.transcript import Transcript  # heavy: rich
 
     messages = read_log(args.log)
     transcript = Transcript(make_console(), top=max(0, args.top))

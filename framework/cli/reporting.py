@@ -50,7 +50,7 @@ class RichReporter:
         if not self.enabled or not self.console.is_terminal:
             yield _Count()
             return
-        from rich.progress import (
+        from rich.progress import (  # heavy: rich, only to show progress
             BarColumn,
             MofNCompleteColumn,
             Progress,

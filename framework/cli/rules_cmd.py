@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from framework.cli.console import make_console
+from framework.core.errors import ConfigError
 
 
 def register(subparsers: Any) -> None:
@@ -23,8 +24,7 @@ def register(subparsers: Any) -> None:
 
 
 def rule_file_for(persona: str) -> Path:
-    from framework.core.errors import ConfigError
-    from simulator.expert_system.engine import RULES_DIR, rules_path
+    from simulator.expert_system.engine import RULES_DIR, rules_path  # heavy: durable_rules
 
     if persona.endswith(".rules") or "/" in persona:
         return Path(persona)
@@ -36,7 +36,7 @@ def rule_file_for(persona: str) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
-    from simulator.expert_system.language import load_rules
+    from simulator.expert_system.language import load_rules  # heavy: durable_rules
 
     path = rule_file_for(args.persona)
     rf = load_rules(path)
@@ -45,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
         for r in ordered:
             print(f"{r.priority:>4}  {r.name}: {r.text()}  ({path.name}:{r.line})")
     else:
-        from rich.table import Table
+        from rich.table import Table  # heavy: rich (not for --plain)
 
         table = Table(title=f"{path} - {len(rf.rules)} rules, levels {', '.join(map(str, rf.levels))}")
         table.add_column("pri", justify="right")

@@ -26,6 +26,7 @@ from framework.core.events import GAZE_STRATEGIES
 from framework.core.numbers import format_number
 from framework.robots.naoqi.errors import PasswordMissing
 from framework.robots.naoqi.url import PASSWORD_ENV
+from framework.runtime.console.config import ConsoleConfig, parse_bind
 from framework.runtime.operator import AUTONOMY_LEVELS
 
 #: Where ``--console`` serves without an address (framework.runtime.console.config's default).
@@ -212,7 +213,7 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from framework.app.session import Session, SessionConfig
+    from framework.app.session import Session, SessionConfig  # keeps `hri --help` fast (jsonschema, rich)
 
     options: dict[str, Any] = parse_key_values(args.decision_option, "--decision-option")
     if args.model is not None:
@@ -315,10 +316,8 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _console_config(args: argparse.Namespace) -> Any:
+def _console_config(args: argparse.Namespace) -> ConsoleConfig:
     """The operator console's configuration from the ``--console*`` options."""
-    from framework.runtime.console.config import ConsoleConfig, parse_bind
-
     try:
         host, port = parse_bind(args.console)
     except ConfigError as exc:

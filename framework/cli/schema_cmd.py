@@ -19,7 +19,7 @@ from framework.core.registry import load_module
 
 
 def _cmd(args: argparse.Namespace) -> int:
-    from framework.dsl.json_schema import build_schema
+    from framework.dsl.json_schema import build_schema  # keeps `hri --help` fast: yaml
 
     for spec in args.actions or []:
         load_module(spec)

@@ -8,13 +8,18 @@ prints its counters as one JSON line (also written to ``--stats FILE``).
 from __future__ import annotations
 
 import argparse
+import asyncio
 import json
 import sys
 from pathlib import Path
 from typing import Any
 
 from framework.cli.options import TRUST_HELP, add_password_file_option, broker_from_args, parse_key_values
+from framework.core.bus import EventBus
+from framework.core.clock import WallClock
 from framework.core.errors import ConfigError
+from framework.core.signals import on_stop_signal
+from framework.decision.service import REQUEST_PATTERN, DecisionService, ServiceLimits
 
 
 def _trust_help() -> str:
@@ -22,7 +27,6 @@ def _trust_help() -> str:
 
 
 def register(subparsers: Any) -> None:
-    from framework.decision.service import ServiceLimits  # light: no model or MQTT import
 
     p = subparsers.add_parser(
         "serve",
@@ -145,13 +149,7 @@ def _need_service(args: argparse.Namespace) -> int:
 
 
 def serve_decision(args: argparse.Namespace) -> int:
-    import asyncio  # only when serving (hri --help stays fast)
-
-    from framework.core.bus import EventBus
-    from framework.core.clock import WallClock
-    from framework.core.signals import on_stop_signal
-    from framework.decision.service import REQUEST_PATTERN, DecisionService, ServiceLimits
-    from framework.mqtt.transport import MqttTransport
+    from framework.mqtt.transport import MqttTransport  # keeps `hri --help` fast: aiomqtt
 
     options = parse_key_values(args.option, "--option")
     if args.adapt:

@@ -6,6 +6,9 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from framework.runtime.event_log import read_log
+from framework.runtime.timeline import draw_timeline, image_format
+
 
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser(
@@ -29,9 +32,6 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from framework.runtime.event_log import read_log
-    from framework.runtime.timeline import draw_timeline, image_format
-
     image_format(args.out)  # a suffix it cannot write or a missing directory: before any work
     messages = read_log(args.log)
     out = draw_timeline(

@@ -15,8 +15,11 @@ from typing import TYPE_CHECKING, Any
 
 from framework.cli.console import make_console
 from framework.cli.options import parse_key_values
+from framework.cli.reporting import RichReporter
 from framework.core.errors import ConfigError
 from framework.core.registry import USER_MODELS_GROUP, entry_point_names
+from framework.interaction.features import LABELS
+from framework.learning.dataset import read_dataset
 
 #: The names of framework.learning.user_models.outliers.OUTLIER_METHODS, for the help text only
 #: (importing that module imports scikit-learn; run() checks against the real table).
@@ -67,10 +70,8 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from framework.cli.reporting import RichReporter
-    from framework.learning.dataset import read_dataset
-    from framework.learning.training import train_model
-    from framework.learning.user_models import OUTLIER_METHODS, USER_MODELS, save_model
+    from framework.learning.training import train_model  # heavy: sklearn, lightgbm
+    from framework.learning.user_models import OUTLIER_METHODS, USER_MODELS, save_model  # heavy: sklearn
 
     OUTLIER_METHODS.get(args.outliers)  # unknown names: one line with the known ones
     USER_MODELS.get(args.model)
@@ -111,9 +112,7 @@ def run(args: argparse.Namespace) -> int:
 
 def metrics_table(metrics: Metrics, title: str = "held-out metrics") -> Table:
     """A rich table: accuracy, macro F1, per-class F1, and the confusion matrix."""
-    from rich.table import Table
-
-    from framework.interaction.features import LABELS
+    from rich.table import Table  # heavy: rich
 
     table = Table(title=title, show_header=True, header_style="bold")
     table.add_column("true \\ predicted")

@@ -16,7 +16,7 @@ from framework.core.registry import load_module
 
 
 def _cmd(args: argparse.Namespace) -> int:
-    from framework.dsl.loader import validate_file  # with jsonschema: only when validating
+    from framework.dsl.loader import load_script, validate_file  # heavy: jsonschema; only when validating
 
     for spec in args.actions or []:
         load_module(spec)
@@ -37,8 +37,6 @@ def _cmd(args: argparse.Namespace) -> int:
         else:
             print(f"{f}: ok")
             if args.tree:
-                from framework.dsl.loader import load_script
-
                 print(load_script(f).describe())
     sys.stdout.flush()
     return 1 if failed else 0

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import asyncio
 import selectors
+import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Coroutine
 from typing import Any, TypeVar
@@ -131,8 +132,6 @@ class WallClock(Clock):
         try:
             return asyncio.get_running_loop().time()
         except RuntimeError:
-            import time
-
             return time.monotonic()
 
     def now(self) -> float:

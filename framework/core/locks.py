@@ -40,7 +40,7 @@ def file_lock(
     False at once (without the lock) when another process holds it; otherwise ``on_wait`` is
     called once before blocking (e.g. to say who we wait for)."""
     try:
-        import fcntl
+        import fcntl  # optional: POSIX only
     except ImportError:  # pragma: no cover - not POSIX: atomic renames only
         yield True
         return

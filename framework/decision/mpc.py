@@ -99,6 +99,7 @@ starts with it.
 from __future__ import annotations
 
 import copy
+import itertools
 import logging
 import time
 from collections.abc import Callable, Sequence
@@ -108,6 +109,8 @@ from typing import Any, Protocol, cast
 
 import numpy as np
 
+import framework.learning.adaptation as adaptation
+from framework.core.bus import EventBus
 from framework.core.clock import Clock
 from framework.core.errors import ConfigError
 from framework.core.events import LogMessage, ModelAdapted
@@ -121,8 +124,9 @@ from framework.decision.module import (
 )
 from framework.interaction.expressive_state import ADAPTIVE_ACTIONS
 from framework.interaction.features import LABELS, N_STATE, candidate_matrix, decode_state
-from framework.interaction.reward import PAPER_REWARD, RewardFunction
-from framework.learning.dataset import Dataset, read_dataset
+from framework.interaction.reward import PAPER_ALPHA, PAPER_BETA, PAPER_REWARD, RewardFunction
+from framework.learning.adaptation import AdaptationConfig, Adapter
+from framework.learning.dataset import HEADER, Dataset, read_dataset
 from framework.learning.transition_model import (
     ROBOT_COLS,
     SHARE_COLS,
@@ -134,6 +138,7 @@ from framework.learning.transition_model import (
 )
 from framework.learning.user_models import UserModel, load_model
 from framework.learning.user_models.base import checked_proba
+from framework.learning.user_models.compiled import CompiledLightGBM, compile_in_background, lleaves_available
 
 log = logging.getLogger(__name__)
 
@@ -416,8 +421,6 @@ def plan_levels_exhaustive(
 ) -> Plan:
     """:func:`plan_levels` by enumerating all ``k^H`` sequences (a reference for tests; the
     first maximum in lexicographic candidate order wins, as in the DP)."""
-    import itertools
-
     cand_idx = np.array([ADAPTIVE_ACTIONS.index(a) for a in candidates], dtype=np.int64)
     h, tail = _effective(horizon, rounds_left)
     nxt, step = _step_table(np.asarray(levels, dtype=np.float64), space, cand_idx, change_cost)
@@ -479,8 +482,6 @@ def _is_dataset(path: Path) -> bool:
     """Whether the dataset a model file's metadata names is a regular file that starts with the
     dataset header. A model file is input too: its metadata must not make the MPC read (and an
     error message echo) some other file; such a path is ignored with a warning."""
-    from framework.learning.dataset import HEADER
-
     expected = (",".join(HEADER) + "\n").encode("ascii")
     try:
         if not path.is_file():
@@ -547,7 +548,7 @@ class MPCDecision(DecisionModule):
         adapt_options: dict[str, Any] | None = None,
         reward_label_threshold: float = 0.5,
         trust: bool = False,
-        bus: Any = None,
+        bus: EventBus | None = None,
         clock: Clock | None = None,
         person: str = "",
         compiled: str = "auto",
@@ -664,8 +665,6 @@ class MPCDecision(DecisionModule):
                 )
         self._adapter = None
         if self.adapt:
-            from framework.learning.adaptation import AdaptationConfig, Adapter
-
             opts = dict(self.adapt_options or {})
             opts.setdefault("strategy", self.adapt_strategy)
             if self._base is None:
@@ -709,8 +708,6 @@ class MPCDecision(DecisionModule):
             unknown = set(r) - {"alpha", "beta"}
             if unknown:
                 raise ConfigError(f"MPC reward: unknown keys {sorted(unknown)} (expected alpha, beta)")
-            from framework.interaction.reward import PAPER_ALPHA, PAPER_BETA
-
             return RewardFunction(
                 alpha={**PAPER_ALPHA, **r.get("alpha", {})}, beta={**PAPER_BETA, **r.get("beta", {})}
             )
@@ -733,8 +730,6 @@ class MPCDecision(DecisionModule):
         the model itself (see ``compiled`` in the module docs)."""
         if self.compiled == "never":
             return model
-        import framework.learning.adaptation as adaptation
-
         optimistic = getattr(adaptation, "OptimisticModel", None)
         if (
             optimistic is not None
@@ -749,8 +744,6 @@ class MPCDecision(DecisionModule):
             return wrapper
         if getattr(model, "booster_", None) is None:
             return model
-        from framework.learning.user_models.compiled import CompiledLightGBM, lleaves_available
-
         if not lleaves_available():
             if self.compiled == "always":
                 log.warning("MPC compiled='always' but lleaves is not importable: using LightGBM")
@@ -760,8 +753,6 @@ class MPCDecision(DecisionModule):
             log.info("MPC scores with %s", compiled.describe())
             return compiled
         if path is not None:
-            from framework.learning.user_models.compiled import compile_in_background
-
             log_path = compile_in_background(path)
             if log_path is not None:  # said on the bus when setup() is done (this may run in a thread)
                 self._notices.append(

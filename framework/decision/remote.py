@@ -30,9 +30,11 @@ import asyncio
 import logging
 import time
 import uuid
+from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
-from framework.core.bus import EventBus
+from framework.core.bus import EventBus, Subscription
 from framework.core.clock import Clock
 from framework.core.errors import ConfigError
 from framework.core.events import DecisionReply, DecisionRequest, LogMessage, Message
@@ -83,7 +85,7 @@ class RemoteDecision(DecisionModule):
         fallback_options: dict[str, Any] | None = None,
         feedback_deadline_s: float | None = None,
         end_talk_deadline_s: float = 30.0,
-        default_model: Any = None,
+        default_model: Callable[[], Path] | None = None,
     ) -> None:
         if bus is None:
             raise ConfigError(
@@ -116,7 +118,7 @@ class RemoteDecision(DecisionModule):
         self._n = 0
         self._pending: dict[str, asyncio.Future[DecisionReply]] = {}
         self._fallback: DecisionModule | None = None
-        self._sub: Any = None
+        self._sub: Subscription | None = None
         self._degraded = False
         self.stats: dict[str, int] = {
             "requests": 0,

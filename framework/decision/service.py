@@ -86,9 +86,9 @@ import time
 from collections import OrderedDict
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from framework.core.bus import EventBus
+from framework.core.bus import EventBus, Subscription
 from framework.core.errors import ConfigError, HriError
 from framework.core.events import (
     DECISION_PROTOCOL,
@@ -110,6 +110,9 @@ from framework.decision.module import (
 )
 from framework.interaction.expressive_state import ADAPTIVE_ACTIONS
 from framework.interaction.observation import RoundObservation
+
+if TYPE_CHECKING:
+    from framework.learning.user_models import UserModel
 
 log = logging.getLogger("adaptive_hri.decision_service")
 
@@ -368,9 +371,9 @@ class DecisionService:
         self.limits = limits
         self.cache_size = limits.cache_size
         self.stats = ServiceStats()
-        self._model: Any = None
+        self._model: UserModel | None = None
         self._clients: OrderedDict[str, _Client] = OrderedDict()  # least recently active first
-        self._sub: Any = None
+        self._sub: Subscription | None = None
         self._sweeper: asyncio.Task[None] | None = None
         self._logged: dict[str, int] = {}
 
@@ -383,6 +386,7 @@ class DecisionService:
                 raise ConfigError(f"decision module {self.module_name!r} takes no model")
             if not self.model_path.is_file():
                 raise ConfigError(f"model file {self.model_path} does not exist")
+            # heavy: sklearn, lightgbm; only with a model file
             from framework.learning.user_models import load_model
 
             path = self.model_path

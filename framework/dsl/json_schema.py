@@ -31,6 +31,9 @@ from framework.dsl.grammar import (
     StepKind,
     ref,
 )
+from framework.dsl.script import dsl_event_types
+from framework.interaction.action import ACTIONS
+from framework.interaction.expressive_state import ADAPTIVE_ACTIONS
 
 SCHEMA_DIALECT = "https://json-schema.org/draft/2020-12/schema"
 
@@ -91,15 +94,9 @@ def build_schema(
     names).
     """
     if actions is None:
-        from framework.interaction.action import ACTIONS
-
         actions = [(name, cls.parameters, cls.description) for name, cls in ACTIONS.items()]
     if events is None:
-        from framework.dsl.script import dsl_event_types
-
         events = dsl_event_types()
-    from framework.interaction.expressive_state import ADAPTIVE_ACTIONS
-
     actions = sorted(actions, key=lambda a: a[0])
     defs: dict[str, Any] = copy.deepcopy(SHARED_TYPES)
     defs["step"] = {

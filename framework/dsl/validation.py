@@ -24,6 +24,7 @@ counts as defined everywhere (its value before the assignment is then a run-time
 from __future__ import annotations
 
 import dataclasses
+import json
 from collections.abc import Iterable
 from dataclasses import dataclass
 from functools import lru_cache
@@ -56,6 +57,7 @@ from framework.dsl.script import (
     WaitForStep,
     WaitStep,
     dsl_event_types,
+    walk_steps,
 )
 from framework.dsl.templates import Template
 from framework.interaction.action import ACTIONS
@@ -67,8 +69,6 @@ EVENT_META_KEYS: tuple[str, ...] = ("type", "topic", "time")
 
 @lru_cache(maxsize=256)
 def _validator_for(action: str, schema_json: str) -> jsonschema.protocols.Validator:
-    import json
-
     schema = json.loads(schema_json)
     cls = jsonschema.validators.validator_for(schema)
     cls.check_schema(schema)
@@ -91,8 +91,6 @@ class ParameterProblem:
 def action_validator(name: str, schema: dict[str, Any]) -> jsonschema.protocols.Validator:
     """The (cached) validator of action ``name``'s parameter ``schema``; raises
     :class:`jsonschema.SchemaError` for an invalid schema."""
-    import json
-
     return _validator_for(name, json.dumps(schema, sort_keys=True, default=str))
 
 
@@ -371,8 +369,6 @@ class _Checker:
 
     def run_cycles(self) -> None:
         calls: dict[str, list[RunStep]] = {}
-        from framework.dsl.script import walk_steps
-
         for name, act in self.root.activities.items():
             calls[name] = [st for st in walk_steps(act.steps) if isinstance(st, RunStep)]
         reported: set[frozenset[str]] = set()

@@ -38,6 +38,8 @@ from typing import Any, TypedDict
 
 import numpy as np
 
+from framework.core.events import GAZE_STRATEGIES
+from framework.decision.module import DecisionContext, Feedback, decide_now
 from framework.experiments.claims import Claim, grade, paper_claim
 from framework.experiments.common import MODEL_TITLES, Protocol, base_dataset, model_file
 from framework.experiments.evaluate import make_mpc
@@ -53,6 +55,8 @@ from framework.experiments.stats import (
     knee,
     plateau,
 )
+from framework.learning.dataset import read_dataset
+from simulator.batch.talk import simulate_talk
 
 NAME = "adapt"
 VARIANTS: tuple[str, ...] = ("none", "retrain", "ensemble", "explore")
@@ -93,12 +97,8 @@ def adapt_unit(
     base_samples: int,
 ) -> dict[str, Any]:
     """One individual, ``talks`` talks, adapting after each with ``variant``: mean reward per talk."""
-    from framework.core.events import GAZE_STRATEGIES
-    from framework.decision.module import DecisionContext, Feedback, decide_now
-    from framework.learning.dataset import read_dataset
-    from framework.learning.user_models import load_model
-    from simulator.batch.talk import simulate_talk
-    from simulator.user.persona_user import create_user
+    from framework.learning.user_models import load_model  # heavy: sklearn, lightgbm
+    from simulator.user.persona_user import create_user  # heavy: durable_rules
 
     base_model = load_model(model_path).model
     individual, user_seed = individual_of(seed, repetition)

@@ -29,7 +29,9 @@ from typing import Any, TypedDict, cast
 import numpy as np
 
 from framework.core.errors import ConfigError
-from framework.experiments.runner import Runner, Unit
+from framework.core.events import GAZE_STRATEGIES
+from framework.experiments.runner import PartStats, Runner, Unit
+from framework.learning.dataset import read_dataset
 
 #: The paper's seven user models, in its tables' order.
 MODELS: tuple[str, ...] = ("dt", "rf", "adaboost", "lgbm", "knn", "random", "one_rule")
@@ -185,7 +187,7 @@ def base_dataset(runner: Runner, p: Protocol) -> Path:
     path = dataset_path(runner.out, p)
     if path.exists():
         return path
-    from simulator.batch.datasets import generate_dataset
+    from simulator.batch.datasets import generate_dataset  # heavy: durable_rules
 
     t0 = time.perf_counter()
     workers = runner.jobs if runner.backend == "loky" else 1
@@ -196,9 +198,7 @@ def base_dataset(runner: Runner, p: Protocol) -> Path:
     return path
 
 
-def _stats(part: str) -> Any:
-    from framework.experiments.runner import PartStats
-
+def _stats(part: str) -> PartStats:
     return PartStats(part)
 
 
@@ -206,7 +206,7 @@ def _stats(part: str) -> Any:
 
 
 def _encode(labels: np.ndarray) -> str:
-    from framework.learning.user_models import encode_labels
+    from framework.learning.user_models import encode_labels  # heavy: sklearn, lightgbm
 
     return encode_digits(encode_labels(labels))
 
@@ -241,9 +241,8 @@ def train_unit(
     dataset: str, model: str, outliers: str, seed: int, params: dict[str, Any], model_dir: str, keep: bool
 ) -> dict[str, Any]:
     """Train one (model, outlier method) on the 75% split; metrics, time, size, predictions."""
-    from framework.learning.dataset import read_dataset
-    from framework.learning.training import train_model
-    from framework.learning.user_models import save_model
+    from framework.learning.training import train_model  # heavy: sklearn, lightgbm
+    from framework.learning.user_models import save_model  # heavy: sklearn, lightgbm
 
     ds = read_dataset(dataset)
     res = train_model(ds, model, params, outliers=outliers, seed=seed, source=dataset)
@@ -335,9 +334,8 @@ def model_file(runner: Runner, p: Protocol, model: str, outliers: str = "none") 
 
 def test_truth(runner: Runner, p: Protocol) -> tuple[np.ndarray, np.ndarray]:
     """True labels (int) and simulation ids of the held-out rows (the same split for every model)."""
-    from framework.learning.dataset import read_dataset
-    from framework.learning.training import split_dataset
-    from framework.learning.user_models import encode_labels
+    from framework.learning.training import split_dataset  # heavy: sklearn, lightgbm
+    from framework.learning.user_models import encode_labels  # heavy: sklearn, lightgbm
 
     ds = read_dataset(base_dataset(runner, p))
     _, test = split_dataset(ds, seed=p.seed)
@@ -350,8 +348,6 @@ def experiment_seed(seed: int, index: int) -> tuple[int, str]:
     Every decision strategy (each user model, each horizon, the RL learner) meets the same
     people in the same order, so comparisons are paired by design.
     """
-    from framework.core.events import GAZE_STRATEGIES
-
     rng = np.random.default_rng([seed, 7_919, index])
     return int(rng.integers(0, 2**31 - 1)), GAZE_STRATEGIES[int(rng.integers(0, len(GAZE_STRATEGIES)))]
 

@@ -24,10 +24,11 @@ import time
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, TypedDict
+from typing import TYPE_CHECKING, Any, TypedDict
 
 import numpy as np
 
+from framework.decision.module import Decision, DecisionContext, decide_now
 from framework.experiments.claims import FAILS, PARTLY, Claim, grade, paper_claim
 from framework.experiments.common import (
     MODEL_TITLES,
@@ -53,6 +54,13 @@ from framework.experiments.stats import (
     pairwise_mannwhitney,
     wilcoxon_pvalue,
 )
+from framework.learning.dataset import read_dataset
+from framework.learning.transition_model import TransitionModel
+from simulator.batch.talk import simulate_talk
+
+if TYPE_CHECKING:
+    from framework.decision.mpc import MPCDecision
+    from framework.learning.user_models import UserModel
 
 NAME = "evaluate"
 ALPHA = 0.05
@@ -71,9 +79,9 @@ class Talks(TypedDict):
     actions: dict[str, int]
 
 
-def make_mpc(model: Any, horizon: int, seed: int, **options: Any) -> Any:
+def make_mpc(model: UserModel, horizon: int, seed: int, **options: Any) -> MPCDecision:
     """An MPC decision module over a fitted user model, prepared (what its ``setup`` does)."""
-    from framework.decision.mpc import MPCDecision
+    from framework.decision.mpc import MPCDecision  # heavy: sklearn, lightgbm
 
     mpc = MPCDecision(model=model, horizon=horizon, seed=seed, **options)
     mpc.prepare()
@@ -99,17 +107,12 @@ def run_talks(
     is the MPC module's option (``"never"``: LightGBM predicts with its own booster, as in the
     paper, whatever compiled models the user's data directory holds; results are the same).
     """
-    from framework.decision.module import decide_now
-    from framework.learning.user_models import load_model
-    from simulator.batch.talk import simulate_talk
-    from simulator.user.persona_user import create_user
+    from framework.learning.user_models import load_model  # heavy: sklearn, lightgbm
+    from simulator.user.persona_user import create_user  # heavy: durable_rules
 
     model = load_model(model_path).model
     options: dict[str, Any] = {}
     if horizon > 1:
-        from framework.learning.dataset import read_dataset
-        from framework.learning.transition_model import TransitionModel
-
         if dataset is None:
             raise ValueError("horizon > 1 needs the base dataset")
         options["transition"] = TransitionModel().fit(read_dataset(dataset))
@@ -123,7 +126,7 @@ def run_talks(
         mpc = make_mpc(model, horizon, seed + i, compiled=compiled, **options)
         user = create_user(persona, None, user_seed)
 
-        def policy(ctx: Any, _mpc: Any = mpc) -> Any:
+        def policy(ctx: DecisionContext, _mpc: MPCDecision = mpc) -> Decision:
             t0 = time.perf_counter()
             d = decide_now(_mpc, ctx)
             times.append((time.perf_counter() - t0) * 1000.0)

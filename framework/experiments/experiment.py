@@ -30,13 +30,12 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar, Generic, TypeVar, cast
 
 from framework.core.errors import ConfigError
+from framework.experiments.common import Protocol
 from framework.experiments.output import SECTION_FILE
-from framework.experiments.runner import to_json, write_json_atomic
+from framework.experiments.runner import Runner, to_json, write_json_atomic
 
 if TYPE_CHECKING:
     from framework.experiments.claims import Claim
-    from framework.experiments.common import Protocol
-    from framework.experiments.runner import Runner
 
 #: The file of a section's raw results, in ``DIR/<name>/``.
 RAW_FILE = "raw.json"
@@ -78,8 +77,6 @@ class RawResults:
 
     @classmethod
     def from_dict(cls: type[RawT], d: Mapping[str, Any]) -> RawT:
-        from framework.experiments.common import Protocol
-
         names = [f.name for f in dataclasses.fields(cls)]
         missing = [n for n in names if n not in d]
         if missing:

@@ -39,10 +39,11 @@ import time
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, NotRequired, TypedDict
+from typing import TYPE_CHECKING, Any, NotRequired, TypedDict
 
 import numpy as np
 
+from framework.decision.module import Decision, DecisionContext, decide_now
 from framework.experiments.claims import Claim, grade
 from framework.experiments.common import (
     MODEL_TITLES,
@@ -56,6 +57,14 @@ from framework.experiments.experiment import Experiment, RawResults, SectionSumm
 from framework.experiments.output import relative, write_csv
 from framework.experiments.runner import Runner, Unit
 from framework.experiments.stats import IntervalDict, bootstrap_mean_ci, holm, wilcoxon_pvalue
+from framework.interaction.expressive_state import ExpressiveState
+from framework.learning.dataset import read_dataset
+from framework.learning.transition_model import LevelModel, TransitionModel
+from simulator.batch.talk import Sample, simulate_talk
+from simulator.behaviour.persona import load_persona
+
+if TYPE_CHECKING:
+    from framework.decision.mpc import MPCDecision
 
 NAME = "horizon"
 OBJECTIVES: tuple[str, ...] = ("labels", "levels")
@@ -78,13 +87,11 @@ def persona_protocol(p: Protocol, persona: str) -> Protocol:
 
 def persona_kind(persona: str) -> str:
     """``greedy-optimal`` (additive comfort, no dislike of changes) or ``look-ahead``."""
-    from simulator.behaviour.persona import load_persona
-
     pp = load_persona(persona)
     return "greedy-optimal" if pp.additive and not pp.reaction.get("change_penalty") else "look-ahead"
 
 
-def _talk_metrics(samples: list[Any], optimum: Any) -> tuple[bool, int, int]:
+def _talk_metrics(samples: list[Sample], optimum: ExpressiveState) -> tuple[bool, int, int]:
     """(ends at the optimum, moves away from it, undo pairs) of one talk's samples."""
     states = [s.robot_before for s in samples] + [samples[-1].robot_before.apply(samples[-1].action)]
     away = sum(1 for a, b in zip(states, states[1:], strict=False) if a == optimum and b != a)
@@ -110,14 +117,9 @@ def horizon_talks(
     own booster (``compiled="never"``, as in the paper). Returns per talk the reward, whether it
     ended at the optimum, the moves away from it and the undo pairs, and the decision times.
     """
-    from framework.decision.module import decide_now
-    from framework.decision.mpc import MPCDecision
-    from framework.learning.dataset import read_dataset
-    from framework.learning.transition_model import LevelModel, TransitionModel
-    from framework.learning.user_models import load_model
-    from simulator.batch.talk import simulate_talk
-    from simulator.behaviour.persona import load_persona
-    from simulator.user.persona_user import create_user
+    from framework.decision.mpc import MPCDecision  # heavy: sklearn, lightgbm
+    from framework.learning.user_models import load_model  # heavy: sklearn, lightgbm
+    from simulator.user.persona_user import create_user  # heavy: durable_rules
 
     loaded = load_model(model_path)
     meta = loaded.metadata
@@ -147,7 +149,7 @@ def horizon_talks(
         mpc.prepare()
         user = create_user(persona, None, user_seed, per_round_streams=True)
 
-        def policy(ctx: Any, _mpc: Any = mpc) -> Any:
+        def policy(ctx: DecisionContext, _mpc: MPCDecision = mpc) -> Decision:
             t0 = time.perf_counter()
             d = decide_now(_mpc, ctx)
             times.append((time.perf_counter() - t0) * 1000.0)

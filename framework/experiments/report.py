@@ -337,8 +337,8 @@ def _differences(sections: dict[str, dict[str, Any]], protocol: dict[str, Any]) 
 def _rules_difference() -> str:
     """The rule counts of the shipped personas' expert systems (the paper's has 70) and their
     dead rules (emitting facts that no rule uses)."""
-    from simulator.expert_system.engine import rules_path
-    from simulator.expert_system.language import load_rules
+    from simulator.expert_system.engine import rules_path  # heavy: durable_rules
+    from simulator.expert_system.language import load_rules  # heavy: durable_rules
 
     parts = []
     for name in ("talkative", "reserved", "anxious"):

@@ -35,6 +35,7 @@ from framework.experiments.experiment import Experiment, RawResults, SectionSumm
 from framework.experiments.output import relative, write_csv
 from framework.experiments.runner import Runner, Unit
 from framework.experiments.stats import IntervalDict, bootstrap_mean_ci, describe, holm, wilcoxon_pvalue
+from framework.interaction.expressive_state import ADAPTIVE_ACTIONS
 
 NAME = "rl"
 LEARNERS: tuple[str, ...] = ("linucb", "linear_q")
@@ -43,7 +44,7 @@ N_ACTIONS = 14
 
 def features(obs: np.ndarray) -> np.ndarray:
     """Observation scaled to [0, 1] by the schema's ranges, plus a bias term."""
-    from simulator.batch.environment import OBS_HIGH, OBS_LOW
+    from simulator.batch.environment import OBS_HIGH, OBS_LOW  # heavy: gymnasium
 
     x = (np.asarray(obs, dtype=np.float64) - OBS_LOW) / np.maximum(OBS_HIGH - OBS_LOW, 1e-9)
     return np.append(x, 1.0)
@@ -129,7 +130,7 @@ def rl_unit(
     learner: str, episodes: int, experiments: int, rounds: int, seed: int, persona: str
 ) -> dict[str, Any]:
     """Train ``learner`` for ``episodes`` talks, then evaluate it greedily on the evaluation's people."""
-    from simulator.batch.environment import HriInterviewEnv
+    from simulator.batch.environment import HriInterviewEnv  # heavy: gymnasium
 
     env = HriInterviewEnv(persona, rounds=rounds)
     dim = int(np.prod(env.observation_space.shape or (0,))) + 1
@@ -241,8 +242,6 @@ class RL(Experiment[RLRaw, RLSummary]):
         return RLRaw(protocol=p, learners=learners, mpc=evaluate.model_rewards(runner, p, tuple(refs)))
 
     def summarise(self, raw: RLRaw) -> RLSummary:
-        from framework.interaction.expressive_state import ADAPTIVE_ACTIONS
-
         p = raw.protocol
         rewards = {f"MPC {MODEL_TITLES[m]}": r for m, r in raw.mpc.items()}
         rewards.update({name: raw.learners[name]["eval_returns"] for name in LEARNERS})

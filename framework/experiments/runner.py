@@ -36,6 +36,8 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
+import numpy as np
+
 from framework.core.errors import ConfigError
 from framework.core.files import atomic_write
 from framework.core.reporter import SILENT, Reporter
@@ -65,8 +67,6 @@ def to_json(obj: Any) -> Any:
 
 
 def _json_default(o: Any) -> Any:
-    import numpy as np
-
     if isinstance(o, np.integer):
         return int(o)
     if isinstance(o, np.floating):
@@ -205,7 +205,7 @@ class Runner(AbstractContextManager["Runner"]):
 
     def _connect_dask(self) -> None:
         try:
-            from dask.distributed import Client, LocalCluster
+            from dask.distributed import Client, LocalCluster  # optional: dask, only for its backend
         except ImportError as e:  # pragma: no cover - dask is a test dependency here
             raise ConfigError(
                 "the dask backend needs dask[distributed] (pip install 'dask[distributed]')"
@@ -237,7 +237,7 @@ class Runner(AbstractContextManager["Runner"]):
 
     @contextmanager
     def _parallel_config(self) -> Iterator[None]:
-        import joblib
+        import joblib  # heavy: joblib (loky), only when units run
 
         if self.backend == "loky":  # worker processes die with this one (kill -9 included)
             with joblib.parallel_config(backend="loky", **worker_options()):
@@ -261,7 +261,7 @@ class Runner(AbstractContextManager["Runner"]):
         ``jobs`` overrides the runner's parallelism for this part (timing runs use 1 so that
         measurements do not compete for cores).
         """
-        import joblib
+        import joblib  # heavy: joblib (loky), only when units run
 
         keys = [u.key for u in units]
         if len(set(keys)) != len(keys):

@@ -62,7 +62,7 @@ def timing_unit(
 
 
 def _compiled_row(p: Protocol) -> bool:
-    from framework.learning.user_models.compiled import lleaves_available
+    from framework.learning.user_models.compiled import lleaves_available  # heavy: sklearn, lightgbm
 
     return "lgbm" in p.models and lleaves_available()
 

@@ -24,6 +24,7 @@ from framework.core.errors import DatasetError
 from framework.core.reporter import SILENT, Reporter
 from framework.interaction.features import LABELS
 from framework.learning.dataset import Dataset
+from framework.learning.transition_model import LevelModel, TransitionModel
 from framework.learning.user_models import USER_MODELS, UserModel, encode_labels, make_user_model
 from framework.learning.user_models.outliers import remove_outliers
 
@@ -147,14 +148,10 @@ def train_model(
         "metrics": metrics.to_dict() if metrics else None,
     }
     if transition:
-        from framework.learning.transition_model import TransitionModel
-
         try:
             meta["transition"] = TransitionModel().fit(ds.subset(train_idx)).to_dict()
         except DatasetError:
             meta["transition"] = None
-        from framework.learning.transition_model import LevelModel
-
         try:
             meta["level"] = LevelModel().fit(ds.subset(train_idx)).to_dict()
         except DatasetError:

@@ -23,6 +23,7 @@ JSON (``hri train`` puts it in the model file's metadata, so a model file is sel
 
 from __future__ import annotations
 
+import itertools
 from typing import Any
 
 import numpy as np
@@ -30,7 +31,8 @@ import numpy as np
 from framework.core.errors import DatasetError, ModelFileError
 from framework.core.events import EMOTIONS, GAZE_DIRECTIONS, GAZE_STRATEGIES
 from framework.interaction.expressive_state import ADAPTIVE_ACTIONS, GESTURE_STYLES, LEVELS, ExpressiveState
-from framework.interaction.features import ACTION_INDEX, AFTER_NAMES, N_STATE, STATE_NAMES
+from framework.interaction.features import ACTION_INDEX, AFTER_NAMES, N_STATE, STATE_NAMES, state_vector
+from framework.interaction.observation import RoundObservation
 from framework.learning.dataset import Dataset
 
 N_ACTIONS = len(ADAPTIVE_ACTIONS)
@@ -50,17 +52,12 @@ TARGET_COLS = np.concatenate([SHARE_COLS, OTHER_USER_COLS])
 
 def encode_robot(robot: ExpressiveState) -> np.ndarray:
     """The robot columns (in :data:`ROBOT_COLS` order) of an expressive state."""
-    from framework.interaction.features import state_vector
-    from framework.interaction.observation import RoundObservation
-
     out: np.ndarray = state_vector(RoundObservation(), robot)[ROBOT_COLS]
     return out
 
 
 def _robot_tables() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Every robot state (972) by id: its columns, and the id after each action."""
-    import itertools
-
     states = [
         ExpressiveState(
             volume=v, speech_rate=r, pitch=p, gesture_style=g, movements=m, gaze=z, gaze_strategy=st
@@ -274,8 +271,6 @@ class RobotSpace:
     """
 
     def __init__(self, gaze_strategy: str = "human") -> None:
-        import itertools
-
         self.gaze_strategy = gaze_strategy
         self.states: tuple[ExpressiveState, ...] = tuple(
             ExpressiveState(

@@ -85,6 +85,7 @@ from pathlib import Path
 from typing import Any
 
 import aiomqtt
+from paho.mqtt.enums import MQTTErrorCode
 from paho.mqtt.subscribeoptions import SubscribeOptions
 
 from framework.core.errors import ConfigError
@@ -440,7 +441,6 @@ class MqttTransport(Transport):
         """Let each socket wake-up read up to ``batch`` packets (paho reads about one per
         in-flight message): under a flood, messages then wait in our per-topic queues, where
         another topic's message is not behind the flood, instead of in the socket's byte stream."""
-        from paho.mqtt.enums import MQTTErrorCode  # paho is aiomqtt's own dependency
 
         def loop_read(max_packets: int = 1) -> MQTTErrorCode:
             for _ in range(batch):

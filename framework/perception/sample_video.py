@@ -34,7 +34,7 @@ class Shot:
 
 def _photo(name: str) -> np.ndarray:
     try:
-        from skimage import data
+        from skimage import data  # optional: scikit-image (a test dependency)
     except ModuleNotFoundError:  # pragma: no cover - scikit-image is a test dependency
         raise ConfigError("sample videos need scikit-image (pip install scikit-image)") from None
     img = getattr(data, name)()

@@ -137,7 +137,7 @@ def _collect(messages: Sequence[Message], talk: int | None) -> _Timeline:
 def image_format(out: Path | str) -> str:
     """The image format matplotlib writes for ``out``'s suffix (``png``, ``jpg``, ``svg``, ``pdf``,
     ...); :class:`HriError` for a suffix it cannot write or a directory that does not exist."""
-    from matplotlib.backend_bases import FigureCanvasBase
+    from matplotlib.backend_bases import FigureCanvasBase  # heavy: matplotlib, only to draw
 
     out = Path(out)
     formats = FigureCanvasBase.get_supported_filetypes()
@@ -160,7 +160,7 @@ def draw_timeline(
     ``talk`` (0-based) restricts the drawing to one talk of a multi-talk run. The directory of
     ``out`` must exist.
     """
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # heavy: matplotlib, only to draw
 
     out = Path(out)
     fmt = image_format(out)
@@ -176,10 +176,10 @@ def draw_timeline(
 
 def timeline_figure(messages: Sequence[Message], *, title: str | None = None, talk: int | None = None) -> Any:
     """The timeline of ``messages`` as a matplotlib figure (see :func:`draw_timeline`)."""
-    import matplotlib
+    import matplotlib  # heavy: matplotlib, only to draw
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # after choosing the Agg backend
 
     tl = _collect(messages, talk)
     if talk is not None and not tl.talk_starts:

@@ -18,6 +18,7 @@ atomically and the parts folder removed.
 
 from __future__ import annotations
 
+import asyncio
 import concurrent.futures as cf
 import contextlib
 import hashlib
@@ -42,7 +43,9 @@ from framework.interaction.features import N_FEATURES
 from framework.learning.dataset import FLOAT_FORMAT, Dataset, atomic_write_text, format_rows, read_dataset
 from simulator.batch.talk import Policy, simulate_talk
 from simulator.behaviour.persona import load_persona
+from simulator.expert_system.engine import engine_for, persona_rules
 from simulator.user.persona_user import create_user
+from simulator.user.simulated_user import SimulatedUser
 
 #: Simulations per chunk (fixed, so resuming does not depend on the number of workers).
 CHUNK_SIMS = 25
@@ -85,8 +88,6 @@ class ModulePolicyFactory:
 
 def decide_now_setup(module: DecisionModule) -> None:
     """Run a module's async ``setup`` hook from synchronous code."""
-    import asyncio
-
     coro = module.setup()
     try:
         coro.send(None)
@@ -134,7 +135,7 @@ def _rss_kb() -> int:
                     return int(line.split()[1])
     except OSError:  # pragma: no cover - not Linux
         pass
-    import resource
+    import resource  # optional: POSIX only (the fallback where /proc is missing)
 
     return int(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
 
@@ -196,8 +197,6 @@ def _manifest(
     persona_file: str,
 ) -> dict[str, Any]:
     """The arguments of a run, and digests of the persona and rule files it uses."""
-    from simulator.expert_system.engine import persona_rules
-
     rules_file = Path(rules) if rules is not None else persona_rules(load_persona(persona))
     return {
         "version": MANIFEST_VERSION,
@@ -268,13 +267,9 @@ def generate_dataset(
         raise ConfigError("the number of simulations must be at least 1")
     persona_obj = load_persona(persona)  # validates the persona early (ConfigError / ValidationError)
     if rules is None:
-        from simulator.expert_system.engine import engine_for, persona_rules
-
         engine_for(persona_rules(persona_obj))  # validates the rule file early
         rules_s = None
     else:
-        from simulator.expert_system.engine import engine_for
-
         engine_for(rules)
         rules_s = str(Path(rules).resolve())
     workers = max(1, int(workers if workers is not None else (os.cpu_count() or 1)))
@@ -377,8 +372,6 @@ def replay_simulation(
     rules: str | Path | None = None,
 ) -> SimulationTrace:
     """Re-run simulation ``sim`` of ``generate_dataset(..., seed=seed)`` exactly (for explanations)."""
-    from simulator.user.simulated_user import SimulatedUser
-
     user = create_user(persona, individual, derive_seed("user", seed, sim), rules=rules)
     strategy = random.Random(derive_seed("strategy", seed, sim)).choice(GAZE_STRATEGIES)
     policy = _policy_for(policy_factory, derive_seed("policy", seed, sim))

@@ -55,7 +55,7 @@ OBS_HIGH = np.array([f.high for f in _STATE_FEATURES], dtype=np.float32)
 
 
 def _default_factory() -> UserFactory:
-    from simulator.user.persona_user import create_user
+    from simulator.user.persona_user import create_user  # heavy: durable_rules; only without a factory
 
     return create_user
 

@@ -24,6 +24,7 @@ someone who differs from the base population.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 import zlib
 from collections.abc import Mapping
@@ -347,8 +348,6 @@ class Persona:
         )
         if self.additive:
             return levels_state
-        import itertools
-
         best, best_c = levels_state, self.comfort(levels_state)
         for v, r, pi, g, m, z in itertools.product(
             LEVELS, LEVELS, LEVELS, GESTURE_STYLES, (False, True), (False, True)

@@ -70,7 +70,7 @@ class SimulatedPersonDriver:
     """The framework's simulated user (persona, individual, seed) as the stand-in's person."""
 
     def __init__(self, persona: str = "talkative", individual: int | None = None, seed: int = 0) -> None:
-        from simulator.user.persona_user import create_user
+        from simulator.user.persona_user import create_user  # heavy: durable_rules
 
         self.user = create_user(persona, individual, seed)
         self.persona = persona

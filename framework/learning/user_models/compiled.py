@@ -46,6 +46,8 @@ import json
 import logging
 import math
 import os
+import subprocess
+import sys
 import tempfile
 import threading
 import time
@@ -55,12 +57,16 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+import lightgbm as lgb
 import numpy as np
 
 from framework.core.files import atomic_write
 from framework.core.locks import file_lock
-from framework.interaction.features import LABELS
+from framework.core.paths import data_dir
+from framework.interaction.features import LABELS, MODEL_INPUT_NAMES
 from framework.learning.user_models.base import N_LABELS, as_inputs
+from framework.learning.user_models.files import read_header
+from framework.learning.user_models.lgbm_text import validate_lightgbm_text
 
 log = logging.getLogger(__name__)
 
@@ -91,8 +97,9 @@ def _entry_stamp(compiled: CompiledLightGBM) -> tuple[int, ...] | None:
 def lleaves_available() -> bool:
     """Whether lleaves (and a compatible llvmlite) can be imported."""
     try:
+        # optional: lleaves and llvmlite (this checks whether they import)
         import lleaves  # noqa: F401
-        import llvmlite.binding  # noqa: F401
+        import llvmlite.binding  # noqa: F401  (optional, as above)
     except Exception:  # noqa: BLE001 - any import failure means: not available
         return False
     return True
@@ -100,8 +107,6 @@ def lleaves_available() -> bool:
 
 def compiled_cache_dir() -> Path:
     """Where compiled models are cached: ``data_dir()/compiled``."""
-    from framework.core.paths import data_dir
-
     return data_dir() / "compiled"
 
 
@@ -121,7 +126,7 @@ def _versions() -> dict[str, str]:
 
 
 def _host_cpu() -> str:
-    import llvmlite.binding as llvm
+    import llvmlite.binding as llvm  # optional: llvmlite, only to compile
 
     llvm.initialize()
     llvm.initialize_native_target()
@@ -161,7 +166,7 @@ def _sequential_blocks() -> Any:
     """lleaves' ``_populate_instruction_block`` changed so that every block starts from the
     sums of the blocks before it (one running sum per class, as LightGBM adds its trees)
     instead of adding block sums at the end; None if lleaves' source is not the expected one."""
-    from lleaves.compiler.codegen import codegen
+    from lleaves.compiler.codegen import codegen  # optional: lleaves, only to compile
 
     try:
         src = inspect.getsource(codegen._populate_instruction_block)
@@ -189,7 +194,7 @@ def _patched_codegen(enabled: bool) -> Iterator[bool]:
         if not enabled:
             yield False
             return
-        from lleaves.compiler.codegen import codegen
+        from lleaves.compiler.codegen import codegen  # optional: lleaves, only to compile
 
         patched = _sequential_blocks()
         if patched is None:
@@ -320,12 +325,7 @@ class CompiledLightGBM:
         Text that does not come with its ``booster`` is checked first
         (:func:`framework.learning.user_models.lgbm_text.validate_lightgbm_text`: LightGBM and lleaves
         must never parse an unchecked model; raises its ``ValueError``)."""
-        import lightgbm as lgb
-
         if booster is None:
-            from framework.interaction.features import MODEL_INPUT_NAMES
-            from framework.learning.user_models.lgbm_text import validate_lightgbm_text
-
             validate_lightgbm_text(model_text, n_features=len(MODEL_INPUT_NAMES), n_classes=N_LABELS)
         opts = options or CompileOptions()
         folder = Path(cache_dir) if cache_dir is not None else compiled_cache_dir()
@@ -407,7 +407,7 @@ class CompiledLightGBM:
 
     @staticmethod
     def _lleaves_model(model_text: str, folder: Path) -> tuple[Any, Path]:
-        import lleaves
+        import lleaves  # optional: lleaves, only to compile
 
         folder.mkdir(parents=True, exist_ok=True)
         fd, name = tempfile.mkstemp(prefix=".model.", suffix=".txt", dir=folder)
@@ -518,14 +518,9 @@ def compile_in_background(model_path: str | Path, *, min_trees: int = BACKGROUND
     one, at the lowest CPU priority, on one core and one thread, so it never slows the run that
     started it; returns its log file (``compiled/background.log``). Skipped (None) for forests
     under ``min_trees`` trees, without lleaves, or when ``HRI_BACKGROUND_COMPILE=0``."""
-    import subprocess
-    import sys
-
     if os.environ.get("HRI_BACKGROUND_COMPILE", "1") == "0" or not lleaves_available():
         return None
     try:
-        from framework.learning.user_models import read_header
-
         header = read_header(model_path)
         trees = int(header.get("params", {}).get("n_estimators", 0)) * N_LABELS
     except Exception:  # noqa: BLE001 - not worth failing a run for

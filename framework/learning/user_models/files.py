@@ -53,6 +53,7 @@ from framework.core.files import atomic_write
 from framework.interaction.features import FEATURE_SCHEMA_VERSION, LABELS, MODEL_INPUT_NAMES
 from framework.learning.user_models.base import USER_MODELS, UserModel, checked_proba
 from framework.learning.user_models.lgbm_text import LightGBMTextError
+from framework.learning.user_models.state import FORMAT, NotData, StateError, decode_model, encode_model
 
 log = logging.getLogger(__name__)
 
@@ -96,8 +97,6 @@ def _jsonable(value: Any) -> Any:
 
 def _payload(model: UserModel, path: Path) -> tuple[str, bytes]:
     """The payload format and bytes of a fitted model (see the module docs)."""
-    from framework.learning.user_models.state import FORMAT, NotData, encode_model
-
     fmt = model.payload_format
     if fmt == FORMAT:
         try:
@@ -216,8 +215,6 @@ def load_model(path: str | Path, *, trust: bool = False) -> LoadedModel:
     """Read a model file written by :func:`save_model` (see the module docs on safety).
 
     ``trust=True`` also loads pickled payloads: only for files you made yourself."""
-    from framework.learning.user_models.state import FORMAT, StateError, decode_model
-
     path = Path(path)
     version, header, payload = _read(path)
     schema = header["schema_version"]

@@ -28,6 +28,7 @@ from typing import Any, ClassVar
 
 import lightgbm as lgb
 import numpy as np
+from lightgbm.basic import _LIB, _c_str, _safe_call  # type: ignore[attr-defined]
 from sklearn.ensemble import AdaBoostClassifier, RandomForestClassifier
 from sklearn.neighbors import KNeighborsClassifier
 from sklearn.tree import DecisionTreeClassifier
@@ -36,10 +37,13 @@ from framework.interaction.features import LABELS
 from framework.learning.user_models.base import (
     N_LABELS,
     UserModel,
+    as_inputs,
     check_params,
+    encode_labels,
     register_user_model,
     spread_proba,
 )
+from framework.learning.user_models.lgbm_text import safe_loaded_params, validate_lightgbm_text
 
 
 class _SklearnModel(UserModel):
@@ -191,8 +195,6 @@ class _DirectPredictor:
     """LightGBM's C predict called directly with ``num_threads=1`` (no per-call Python checks)."""
 
     def __init__(self, booster: lgb.Booster) -> None:
-        from lightgbm.basic import _LIB, _c_str, _safe_call  # type: ignore[attr-defined]
-
         self._lib = _LIB
         self._safe_call = _safe_call
         self._booster = booster  # keeps the handle alive
@@ -295,8 +297,6 @@ class LightGBMModel(UserModel):
 
     def continue_fit(self, X: Any, y: Any, sample_weight: Any = None, n_rounds: int = 50) -> LightGBMModel:
         """Add ``n_rounds`` boosting rounds fitted on new data (LightGBM ``init_model``)."""
-        from framework.learning.user_models.base import as_inputs, encode_labels
-
         Xa, yi = as_inputs(X, self.n_features_in_), encode_labels(y)
         data = lgb.Dataset(Xa, label=yi, weight=sample_weight, free_raw_data=True)
         self._set_booster(
@@ -312,8 +312,6 @@ class LightGBMModel(UserModel):
 
     def refit_leaves(self, X: Any, y: Any, decay_rate: float = 0.9) -> LightGBMModel:
         """Keep the trees, re-estimate the leaf values on new data (``Booster.refit``)."""
-        from framework.learning.user_models.base import as_inputs, encode_labels
-
         Xa, yi = as_inputs(X, self.n_features_in_), encode_labels(y)
         self._set_booster(self.booster_.refit(Xa, yi, decay_rate=decay_rate))
         return self
@@ -330,8 +328,6 @@ class LightGBMModel(UserModel):
         self.__dict__.update(state)
         if booster is not None:  # text this process made from a checked booster (deepcopy, pickle)
             restored = lgb.Booster(model_str=booster)
-            from framework.learning.user_models.lgbm_text import safe_loaded_params
-
             restored.params = safe_loaded_params(dict(restored.params or {}))
             self._set_booster(restored)
 
@@ -350,8 +346,6 @@ class LightGBMModel(UserModel):
     @classmethod
     def _restore(cls, payload: bytes, params: dict[str, Any], n_features: int) -> UserModel:
         """A fitted model from LightGBM text, checked before LightGBM parses it."""
-        from framework.learning.user_models.lgbm_text import safe_loaded_params, validate_lightgbm_text
-
         text = validate_lightgbm_text(payload, n_features=n_features, n_classes=N_LABELS)
         check_params(cls, params)
         model = cls(**params)

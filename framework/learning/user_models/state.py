@@ -50,6 +50,12 @@ import zlib
 from typing import Any
 
 import numpy as np
+import sklearn
+from sklearn.base import BaseEstimator
+from sklearn.ensemble import AdaBoostClassifier, RandomForestClassifier
+from sklearn.neighbors import KNeighborsClassifier
+from sklearn.tree import DecisionTreeClassifier
+from sklearn.tree._tree import NODE_DTYPE, Tree
 
 from framework.learning.user_models.base import USER_MODELS, UserModel, set_attributes
 
@@ -89,9 +95,6 @@ class StateError(ValueError):
 
 
 def _estimators() -> dict[str, type]:
-    from sklearn.ensemble import AdaBoostClassifier, RandomForestClassifier
-    from sklearn.tree import DecisionTreeClassifier
-
     return {c.__name__: c for c in (DecisionTreeClassifier, RandomForestClassifier, AdaBoostClassifier)}
 
 
@@ -122,10 +125,6 @@ class _Writer:
     def value(self, v: Any, depth: int = 0) -> Any:
         if depth > MAX_DEPTH:
             raise NotData("nested too deeply")
-        from sklearn.base import BaseEstimator
-        from sklearn.neighbors import KNeighborsClassifier
-        from sklearn.tree._tree import Tree
-
         if v is None or isinstance(v, bool | str):
             return v
         if isinstance(v, int) and not isinstance(v, bool):
@@ -202,8 +201,6 @@ def model_state(model: Any, writer: _Writer, depth: int = 0) -> dict[str, Any]:
 def encode_model(model: Any) -> bytes:
     """The ``hri-state`` payload of a fitted user model; :class:`NotData` if some part of it is
     not plain data (a third-party model holding other objects)."""
-    import sklearn
-
     writer = _Writer()
     doc = {"layout": LAYOUT, "sklearn": sklearn.__version__, "model": model_state(model, writer)}
     doc["arrays"] = [{"dtype": a.dtype.str, "shape": list(a.shape)} for a in writer.arrays]
@@ -331,8 +328,6 @@ class _Reader:
         return build_tree(body, arrays, value, self.n_features, what)
 
     def knn(self, body: Any, what: str, depth: int) -> Any:
-        from sklearn.neighbors import KNeighborsClassifier
-
         body = self.fields(body, {"params", "X", "y"}, what)
         params = self.value(body["params"], f"{what}.params", depth + 1)
         X = self.value(body["X"], f"{what}.X", depth + 1)
@@ -402,8 +397,6 @@ def _uint(v: Any, bits: int) -> bool:
 
 def build_tree(body: dict[str, Any], arrays: dict[str, Any], value: Any, n_features: int, what: str) -> Any:
     """A scikit-learn ``Tree`` from checked node arrays (see the module docs)."""
-    from sklearn.tree._tree import NODE_DTYPE, Tree
-
     nf, ncls, nout = body["n_features"], body["n_classes"], body["n_outputs"]
     if nf != n_features:
         raise _fail(f"{what}: tree has {nf!r} inputs, expected {n_features}")
@@ -580,8 +573,6 @@ def _estimator(reader: _Reader, body: dict[str, Any], what: str, depth: int) -> 
             raise _fail(f"{what}: {name}.{sub} must hold allowed estimators")
     tree = getattr(est, "tree_", None)
     if "tree_" in est.__dict__:
-        from sklearn.tree._tree import Tree
-
         if not isinstance(tree, Tree):
             raise _fail(f"{what}: {name}.tree_ is not a tree")
     return est

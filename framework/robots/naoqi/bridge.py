@@ -27,6 +27,8 @@ import asyncio
 import contextlib
 import logging
 import os
+import platform
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -65,9 +67,6 @@ QI_PLATFORMS = "Linux x86_64 (glibc 2.17 or later) with CPython 3.8-3.12"
 
 def qi_supported_here() -> bool:
     """Whether this interpreter and platform match a published ``qi`` wheel."""
-    import platform
-    import sys
-
     return (
         sys.platform.startswith("linux")
         and platform.machine() in ("x86_64", "AMD64")
@@ -84,11 +83,8 @@ def import_qi() -> Any:
     """
     os.environ.setdefault("QI_LOG_LEVEL", "error")
     try:
-        import qi
+        import qi  # optional: the pepper extra (qi wheels exist for Linux x86_64 only)
     except ImportError as exc:
-        import platform
-        import sys
-
         here = (
             f"{platform.system()} {platform.machine()}, {platform.python_implementation()} "
             f"{sys.version_info.major}.{sys.version_info.minor}"

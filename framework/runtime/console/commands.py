@@ -44,6 +44,7 @@ from typing import Any
 
 from framework.core.registry import did_you_mean
 from framework.dsl.validation import action_validator, parameter_problems, unknown_action
+from framework.interaction.action import ACTIONS
 from framework.runtime.operator import AUTONOMY_LEVELS, AutonomyLevel
 
 _EMPTY_SCHEMA: dict[str, Any] = {"type": "object", "properties": {}, "additionalProperties": False}
@@ -73,8 +74,6 @@ class ActionSpec:
 
 def registered_actions() -> list[ActionSpec]:
     """The registered actions (built-ins, plug-ins, ``--actions`` modules) the operator is offered."""
-    from framework.interaction.action import ACTIONS
-
     return [
         ActionSpec(name, cls.description, dict(cls.parameters), bool(cls.adaptive))
         for name, cls in sorted(ACTIONS.items())

@@ -87,9 +87,11 @@ from framework.runtime.console.commands import (
     Stop,
     TakeControl,
     parse_command,
+    registered_actions,
 )
 from framework.runtime.console.config import ConsoleConfig, ConsoleError
 from framework.runtime.console.replay import ReplayCursor, ReplayLog
+from framework.runtime.console.script_tree import script_tree
 from framework.runtime.console.state import ConsoleState, finite
 from framework.runtime.operator import (
     AutonomyLevel,
@@ -101,6 +103,7 @@ from framework.runtime.operator import (
 
 if TYPE_CHECKING:
     from framework.core.bus import EventBus, Subscription
+    from framework.dsl.script import ActivityScript
 
 log = logging.getLogger("adaptive_hri.console")
 
@@ -910,12 +913,9 @@ def console_banner(console: ConsoleServer) -> str:
     return f"operator console: {where}{note}"
 
 
-async def open_live_console(config: ConsoleConfig, bus: EventBus, script: Any) -> ConsoleServer:
+async def open_live_console(config: ConsoleConfig, bus: EventBus, script: ActivityScript) -> ConsoleServer:
     """A started console showing ``bus``, offering every registered action, with the tree of
     ``script`` (what ``hri run --console`` opens)."""
-    from framework.runtime.console.commands import registered_actions
-    from framework.runtime.console.script_tree import script_tree
-
     console = ConsoleServer(config, actions=registered_actions(), tree=script_tree(script))
     await console.start()
     console.attach(bus)

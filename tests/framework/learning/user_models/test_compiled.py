@@ -108,10 +108,12 @@ def test_a_cached_model_is_loaded_once_per_process_until_its_files_change(small:
 
 
 def test_without_lleaves_lightgbm_predicts(small: Any, monkeypatch: pytest.MonkeyPatch) -> None:
+    from framework.decision import mpc as mpc_mod
     from framework.decision.mpc import MPCDecision
 
     model, X, _ = small
     monkeypatch.setattr(compiled_mod, "lleaves_available", lambda: False)
+    monkeypatch.setattr(mpc_mod, "lleaves_available", lambda: False)  # where the MPC looks it up
     assert CompiledLightGBM.for_model(model) is None
     with pytest.raises(Exception, match="compiled must be one of"):
         MPCDecision(model=model, compiled="sometimes").prepare()
