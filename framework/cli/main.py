@@ -3,7 +3,8 @@
 Every sub-command is a module in this package exposing ``register(subparsers)``, which adds
 its parser and sets ``func`` (a callable taking the parsed arguments and returning an exit
 code). User errors (:class:`~framework.core.errors.HriError`) print as one-line messages with a
-non-zero exit; Ctrl-C exits 130, SIGTERM 143; an unexpected failure prints a short internal-error line
+non-zero exit; Ctrl-C exits 130, SIGTERM 143 (the services, `hri serve decision` and `hri robot
+serve`, stop cleanly and exit 0); an unexpected failure prints a short internal-error line
 (``--debug`` shows the traceback).
 """
 
@@ -44,11 +45,13 @@ COMMAND_MODULES: tuple[str, ...] = (
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse that exits 2 with one clear line (no usage dump on stdout)."""
+    """argparse whose usage errors are one line on stderr and exit 2: ``error: MESSAGE (see PROG
+    --help)``, no usage block. Sub-command parsers are of this class too (``add_subparsers``
+    makes its parsers of the parent's class)."""
 
     def error(self, message: str) -> None:  # type: ignore[override]
-        self.print_usage(sys.stderr)
-        print(f"{self.prog}: error: {message}", file=sys.stderr)
+        line = " ".join(message.split())
+        print(f"error: {line} (see {self.prog} --help)", file=sys.stderr)
         raise SystemExit(2)
 
 

@@ -15,13 +15,11 @@ from pathlib import Path
 from typing import Any
 
 from framework.core.errors import ConfigError
+from framework.core.registry import did_you_mean
 from framework.core.signals import record_stop_signals
 from framework.robots.naoqi.bridge import import_qi
+from framework.robots.naoqi.config import ALL_SERVICES
 from framework.robots.naoqi.errors import one_line
-
-LISTEN_EXPECTED = (
-    "expected tcp://HOST:PORT (a stand-in cannot serve tcps: libqi-python cannot set a certificate)"
-)
 
 
 def register(subparsers: Any) -> None:
@@ -84,12 +82,38 @@ def _need_command(args: argparse.Namespace) -> int:
 
 
 def check_listen(url: str) -> str:
-    """``url`` if it is a ``tcp://HOST:PORT`` endpoint, else a one-line :class:`ConfigError`."""
+    """``url`` if it is a ``tcp://HOST:PORT`` endpoint, else a one-line :class:`ConfigError` saying
+    what is wrong with the URL given."""
     scheme, sep, rest = url.partition("://")
     host, colon, port = rest.rpartition(":")
-    if not sep or scheme != "tcp" or not colon or not host or not port.isdigit() or int(port) > 65535:
-        raise ConfigError(f"--listen {url!r}: {LISTEN_EXPECTED}")
+    problem = ""
+    if not sep or not scheme:
+        problem = "no scheme"
+    elif scheme == "tcps":
+        problem = "a stand-in cannot serve tcps: libqi-python cannot set a certificate"
+    elif scheme != "tcp":
+        problem = f"a stand-in cannot serve {scheme}"
+    elif not colon or not port:
+        problem = "no tcp port"
+    elif not host:
+        problem = "no host"
+    elif not port.isdigit() or int(port) > 65535:
+        problem = f"tcp port {port!r} is not 0-65535"
+    if problem:
+        raise ConfigError(f"--listen {url!r}: expected tcp://HOST:PORT ({problem})")
     return url
+
+
+def check_omit(names: list[str]) -> tuple[str, ...]:
+    """``names`` if each is a service the stand-in hosts, else a one-line :class:`ConfigError`."""
+    for name in names:
+        if name not in ALL_SERVICES:
+            hint = did_you_mean(name, ALL_SERVICES)
+            raise ConfigError(
+                f"--omit {name!r}: the stand-in hosts no such NAOqi service{hint} "
+                f"(it hosts {', '.join(sorted(ALL_SERVICES))})"
+            )
+    return tuple(names)
 
 
 def serve(args: argparse.Namespace) -> int:
@@ -98,9 +122,10 @@ def serve(args: argparse.Namespace) -> int:
     listen = check_listen(args.listen)
     if not args.speed > 0:
         raise ConfigError(f"--speed must be positive (got {args.speed})")
+    omit = check_omit(args.omit)
     import_qi()  # one line where qi is missing, before the simulated user is built
     driver = SimulatedPersonDriver(args.persona, args.individual, args.seed)  # a bad persona fails here
-    robot = StandInRobot(driver, speed=args.speed, record=args.record, omit=tuple(args.omit))
+    robot = StandInRobot(driver, speed=args.speed, record=args.record, omit=omit)
     stopped: list[int] = []  # the handler only appends: no lock that the interrupted code may hold
     restore_signals = record_stop_signals(stopped)
     try:

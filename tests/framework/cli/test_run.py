@@ -185,10 +185,15 @@ def test_broken_log_is_reported_with_file_and_line(
     bad.write_text("\n".join(lines) + "\n", encoding="utf-8")
     with pytest.raises(EventLogError) as info:
         read_log(bad)
-    assert [p.split(": ")[0] for p in info.value.problems] == [f"{bad}:3", f"{bad}:7"]
+    col = 0
+    try:
+        json.loads(lines[2])
+    except json.JSONDecodeError as exc:  # FILE:LINE:COL like every other error
+        col = exc.colno
+    assert [p.split(": ")[0] for p in info.value.problems] == [f"{bad}:3:{col}", f"{bad}:7"]
     assert main(["replay", str(bad)]) == 2
     err = capsys.readouterr().err
-    assert f"{bad}:3: not JSON" in err and f"{bad}:7: unknown event type" in err
+    assert f"{bad}:3:{col}: not JSON (" in err and f"{bad}:7: unknown event type" in err
     assert "Traceback" not in err
 
 
@@ -349,7 +354,9 @@ def test_decision_options_the_module_does_not_take_are_an_error(capsys: pytest.C
     assert "does not take option 'horizon'" in capsys.readouterr().err
 
 
-def test_ctrl_c_stops_cleanly_with_the_log_flushed(tmp_path: Path) -> None:
+@pytest.mark.parametrize("sig,code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_ctrl_c_stops_cleanly_with_the_log_flushed(tmp_path: Path, sig: int, code: int) -> None:
+    """Ctrl-C exits 130, SIGTERM 143 (128 + the signal; before: 130 for both)."""
     log = tmp_path / "interrupted.jsonl"
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(
@@ -383,13 +390,13 @@ def test_ctrl_c_stops_cleanly_with_the_log_flushed(tmp_path: Path) -> None:
                 break
             seen += line
         assert "robot   asks" in seen, seen
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(sig)
         out, err = proc.communicate(timeout=120)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    assert proc.returncode == 130, err
+    assert proc.returncode == code, err
     assert "interrupted" in err and "log flushed" in err and "Traceback" not in err
     messages = read_log(log)  # every line is complete and valid
     finished = of(messages, ActivityFinished)
@@ -397,3 +404,23 @@ def test_ctrl_c_stops_cleanly_with_the_log_flushed(tmp_path: Path) -> None:
     assert any("interrupted" in e.message for e in of(messages, LogMessage))
     assert len(of(messages, RoundEnded)) < 13
     assert json.loads(log.read_text(encoding="utf-8").splitlines()[-1])["v"] == 1
+
+
+@pytest.mark.parametrize(
+    ("argv", "flag", "key"),
+    [
+        (["--horizon", "2", "--decision-option", "horizon=3"], "--horizon", "horizon"),
+        (["--horizon", "2", "--decision-option", "horizon=2"], "--horizon", "horizon"),
+        (["--adapt", "--decision-option", "adapt=false"], "--adapt", "adapt"),
+        (["--model", "m.hrimodel", "--decision-option", "model=n.hrimodel"], "--model", "model"),
+        (["--trust-model", "--decision-option", "trust=true"], "--trust-model", "trust"),
+    ],
+)
+def test_a_flag_and_the_same_decision_option_are_an_error(
+    argv: list[str], flag: str, key: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``--horizon 2 --decision-option horizon=3`` ran H=2 without a word: one of them was ignored."""
+    assert main(["run", str(INTERVIEW), *argv, "-q"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: {flag} and --decision-option {key}=") and err.count("\n") == 1
+    assert f"both set the decision module's option {key!r}: give one of them" in err
