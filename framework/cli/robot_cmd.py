@@ -9,7 +9,6 @@ cleanly (connected runs see the robot disconnect) and prints one summary line.
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 import time
 from pathlib import Path
@@ -17,7 +16,10 @@ from typing import Any
 
 from framework.core.errors import ConfigError
 from framework.core.registry import did_you_mean
+from framework.core.signals import record_stop_signals
+from framework.robots.naoqi.bridge import import_qi
 from framework.robots.naoqi.config import ALL_SERVICES
+from framework.robots.naoqi.errors import one_line
 
 
 def register(subparsers: Any) -> None:
@@ -115,9 +117,7 @@ def check_omit(names: list[str]) -> tuple[str, ...]:
 
 
 def serve(args: argparse.Namespace) -> int:
-    from framework.robots.naoqi.bridge import import_qi
-    from framework.robots.naoqi.errors import one_line
-    from simulator.standin import SimulatedPersonDriver, StandInRobot
+    from simulator.standin import SimulatedPersonDriver, StandInRobot  # keeps `hri --help` fast
 
     listen = check_listen(args.listen)
     if not args.speed > 0:
@@ -127,10 +127,7 @@ def serve(args: argparse.Namespace) -> int:
     driver = SimulatedPersonDriver(args.persona, args.individual, args.seed)  # a bad persona fails here
     robot = StandInRobot(driver, speed=args.speed, record=args.record, omit=omit)
     stopped: list[int] = []  # the handler only appends: no lock that the interrupted code may hold
-    previous = {
-        sig: signal.signal(sig, lambda signum, _frame: stopped.append(signum))
-        for sig in (signal.SIGINT, signal.SIGTERM)
-    }
+    restore_signals = record_stop_signals(stopped)
     try:
         try:
             url = robot.start(listen)
@@ -146,8 +143,7 @@ def serve(args: argparse.Namespace) -> int:
             time.sleep(0.5)
     finally:
         robot.stop()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+        restore_signals()
     print(
         f"stand-in stopped: {len(robot.calls)} NAOqi calls, {len(robot.questions)} questions answered",
         flush=True,

@@ -34,6 +34,7 @@ from framework.core.numbers import format_number
 from framework.interaction.reward import reward_function
 from framework.robots.naoqi.errors import PasswordMissing
 from framework.robots.naoqi.url import PASSWORD_ENV
+from framework.runtime.console.config import ConsoleConfig, parse_bind
 from framework.runtime.operator import AUTONOMY_LEVELS
 
 #: Where ``--console`` serves without an address (framework.runtime.console.config's default).
@@ -231,7 +232,7 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from framework.app.session import Session, SessionConfig
+    from framework.app.session import Session, SessionConfig  # keeps `hri --help` fast (jsonschema, rich)
 
     options: dict[str, Any] = parse_key_values(args.decision_option, "--decision-option")
     flags: dict[str, str] = {}  # the decision options set by a flag: errors name the flag
@@ -347,10 +348,8 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _console_config(args: argparse.Namespace) -> Any:
+def _console_config(args: argparse.Namespace) -> ConsoleConfig:
     """The operator console's configuration from the ``--console*`` options."""
-    from framework.runtime.console.config import ConsoleConfig, parse_bind
-
     try:
         host, port = parse_bind(args.console)
     except ConfigError as exc:

@@ -15,8 +15,11 @@ from typing import TYPE_CHECKING, Any
 
 from framework.cli.console import make_console
 from framework.cli.options import parse_key_values, warn_if_pickle
+from framework.cli.reporting import RichReporter
 from framework.core.errors import ConfigError
 from framework.core.registry import OUTLIER_METHODS_GROUP, USER_MODELS_GROUP, entry_point_names
+from framework.interaction.features import LABELS
+from framework.learning.dataset import read_dataset
 
 if TYPE_CHECKING:
     from rich.table import Table
@@ -71,10 +74,8 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from framework.cli.reporting import RichReporter
-    from framework.learning.dataset import read_dataset
-    from framework.learning.training import train_model
-    from framework.learning.user_models import OUTLIER_METHODS, USER_MODELS, save_model
+    from framework.learning.training import train_model  # heavy: sklearn, lightgbm
+    from framework.learning.user_models import OUTLIER_METHODS, USER_MODELS, save_model  # heavy: sklearn
 
     outlier_options = parse_key_values(args.outlier_option, "--outlier-option")
     OUTLIER_METHODS.build(args.outliers, outlier_options)  # a bad name or option: one line, before the data
@@ -119,9 +120,7 @@ def run(args: argparse.Namespace) -> int:
 
 def metrics_table(metrics: Metrics, title: str = "held-out metrics") -> Table:
     """A rich table: accuracy, macro F1, per-class F1, and the confusion matrix."""
-    from rich.table import Table
-
-    from framework.interaction.features import LABELS
+    from rich.table import Table  # heavy: rich
 
     table = Table(title=title, show_header=True, header_style="bold")
     table.add_column("true \\ predicted")

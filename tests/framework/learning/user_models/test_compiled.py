@@ -109,10 +109,12 @@ def test_a_cached_model_is_loaded_once_per_process_until_its_files_change(small:
 
 
 def test_without_lleaves_lightgbm_predicts(small: Any, monkeypatch: pytest.MonkeyPatch) -> None:
+    from framework.decision import mpc as mpc_mod
     from framework.decision.mpc import MPCDecision
 
     model, X, _ = small
     monkeypatch.setattr(compiled_mod, "lleaves_available", lambda: False)
+    monkeypatch.setattr(mpc_mod, "lleaves_available", lambda: False)  # where the MPC looks it up
     assert CompiledLightGBM.for_model(model) is None
     with pytest.raises(ConfigError, match="option 'compiled' must be one of"):
         MPCDecision(model=model, compiled="sometimes")
@@ -170,7 +172,9 @@ def test_same_seed_same_log_whether_the_compiled_cache_is_cold_or_warm(
         started.append(Path(model_path))
         return tmp_path / "data" / "compiled" / "background.log"
 
-    monkeypatch.setattr(compiled_mod, "compile_in_background", start_compiling)
+    from framework.decision import mpc as mpc_mod
+
+    monkeypatch.setattr(mpc_mod, "compile_in_background", start_compiling)  # where the MPC looks it up
     logs = [tmp_path / "cold.jsonl", tmp_path / "warm.jsonl"]
     run = ["run", str(INTERVIEW), "--model", str(path), "--seed", "3", "-q"]
     assert main([*run, "--log", str(logs[0])]) == 0
