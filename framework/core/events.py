@@ -532,8 +532,12 @@ class Message:
             "data": data,
         }
 
-    def to_json(self, *, timings: bool = False) -> str:
-        return json.dumps(self.to_dict(timings=timings), separators=(",", ":"), sort_keys=True)
+    def to_json(self, *, timings: bool = False, strict: bool = False) -> str:
+        """The envelope as one line; ``strict``: raise ValueError on a NaN or infinite number
+        (Python writes them as the non-JSON tokens NaN and Infinity otherwise)."""
+        return json.dumps(
+            self.to_dict(timings=timings), separators=(",", ":"), sort_keys=True, allow_nan=not strict
+        )
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Message:

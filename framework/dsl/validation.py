@@ -33,6 +33,7 @@ import jsonschema
 
 from framework.core.errors import Problem
 from framework.core.events import EMOTIONS, GAZE_DIRECTIONS
+from framework.core.finite import non_finite
 from framework.core.registry import did_you_mean
 from framework.core.yaml_source import PathKey
 from framework.dsl.conditions import Expression, Reference
@@ -110,8 +111,17 @@ def parameter_problems(
     """Every problem of ``params`` for action ``name`` (:func:`action_validator`), in a stable
     order, worded as script validation words them (also used for operator input)."""
     out: list[ParameterProblem] = []
+    # JSON Schema bounds do not catch NaN (every comparison with it is false); neither JSON nor
+    # a robot has a use for a non-finite number, so each is a problem of its own
+    bad = dict(non_finite(params))
+    for rel, value in bad.items():
+        where = ".".join(str(x) for x in rel)
+        msg = f"parameter '{where}': {value} is not a finite number"
+        out.append(ParameterProblem(f"action '{name}': {msg}", rel))
     for err in sorted(validator.iter_errors(params), key=lambda e: [str(x) for x in e.absolute_path]):
         rel = tuple(err.absolute_path)
+        if rel in bad:
+            continue
         unknown = None
         if err.validator == "required":
             msg = f"missing required parameter {err.message.split(' is a required')[0]}"

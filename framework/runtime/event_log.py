@@ -22,7 +22,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from framework.core.errors import HriError
-from framework.core.events import EventError, Message
+from framework.core.events import ErrorEvent, EventError, Message
+from framework.core.finite import has_non_finite
 
 if TYPE_CHECKING:
     from framework.core.bus import EventBus, Subscription
@@ -61,6 +62,8 @@ class EventLogWriter:
         except OSError as exc:
             raise HriError(f"{self.path}: cannot write the event log: {exc.strerror}") from None
         self.count = 0
+        #: Events written as an ErrorEvent because they held a NaN or infinite number.
+        self.refused = 0
         self._sub: Subscription | None = None
 
     def attach(self, bus: EventBus) -> Subscription:
@@ -71,7 +74,11 @@ class EventLogWriter:
     def write(self, message: Message) -> None:
         f = self._file
         if f is not None:
-            f.write(message.to_json(timings=self.timings))
+            try:
+                line = message.to_json(timings=self.timings, strict=True)
+            except ValueError:  # a NaN or infinite number: the log stays strict JSON
+                line = self._refused(message).to_json(timings=self.timings)
+            f.write(line)
             f.write("\n")
             self.count += 1
             now = time.monotonic()
@@ -79,6 +86,19 @@ class EventLogWriter:
                 self.flush()
             elif self._timer is None:
                 self._flush_later()
+
+    def _refused(self, message: Message) -> Message:
+        """The :class:`ErrorEvent` written in place of an event with a non-finite number (same
+        time, sequence number and origin), naming the event and its non-finite fields."""
+        self.refused += 1
+        data = message.to_dict(timings=self.timings)["data"]
+        fields = [k for k, v in sorted(data.items()) if has_non_finite(v)]
+        text = (
+            f"{message.event.type_name()} not logged: {', '.join(fields) or 'a field'} "
+            "not a finite number (NaN or infinity; the event log is strict JSON)"
+        )
+        error = ErrorEvent(source="event-log", message=text, topic_of_event=message.topic)
+        return Message(ErrorEvent.TOPIC, error, message.time, message.seq, message.origin)
 
     def _flush_later(self) -> None:
         """Flush after :data:`FLUSH_S` even if nothing else arrives (needs a running loop)."""

@@ -20,6 +20,10 @@ is the only one that waits for the network. When a browser is slow or gone:
 
 Memory per browser is bounded by ``maxsize`` frames plus the small direct-message queue (acks,
 errors, hello).
+
+Everything sent is strict JSON (:class:`JsonEncoder`): one NaN or infinite number somewhere in
+the state (a model's score, a bad parameter) is sent as ``null`` and counted, never an error
+that would close every browser's connection.
 """
 
 from __future__ import annotations
@@ -33,6 +37,8 @@ from collections import deque
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
+from framework.core.finite import finite_or_none
+
 if TYPE_CHECKING:
     from starlette.websockets import WebSocket
 
@@ -42,6 +48,26 @@ log = logging.getLogger("adaptive_hri.console")
 MAX_BATCH = 256
 #: Direct messages (hello, acks, errors) queued per browser at most.
 MAX_DIRECT = 64
+
+
+class JsonEncoder:
+    """Strict JSON text for the browser that never fails on a number: NaN and infinities
+    become ``null`` and are counted in :attr:`nonfinite`."""
+
+    def __init__(self) -> None:
+        self.nonfinite = 0
+
+    def dumps(self, obj: Any) -> str:
+        try:
+            return _dumps(obj)
+        except ValueError:  # "Out of range float values are not JSON compliant"
+            clean, n = finite_or_none(obj)
+            self.nonfinite += n
+            return _dumps(clean)
+
+
+def _dumps(obj: Any) -> str:
+    return json.dumps(obj, separators=(",", ":"), ensure_ascii=False, allow_nan=False, default=str)
 
 
 class Frame:
@@ -57,15 +83,9 @@ class Frame:
         self.coalesce = coalesce
         self._json: str | None = None
 
-    def json(self) -> str:
+    def json(self, encoder: JsonEncoder) -> str:
         if self._json is None:
-            self._json = json.dumps(
-                {"k": self.k, "t": self.t, "ev": self.events, "ops": self.ops},
-                separators=(",", ":"),
-                ensure_ascii=False,
-                allow_nan=False,
-                default=str,
-            )
+            self._json = encoder.dumps({"k": self.k, "t": self.t, "ev": self.events, "ops": self.ops})
         return self._json
 
 
@@ -73,12 +93,19 @@ class ClientChannel:
     """The outgoing side of one browser connection (see the module docs)."""
 
     def __init__(
-        self, number: int, maxsize: int, send_timeout_s: float | None, min_interval_s: float = 0.0
+        self,
+        number: int,
+        maxsize: int,
+        send_timeout_s: float | None,
+        min_interval_s: float = 0.0,
+        encoder: JsonEncoder | None = None,
     ) -> None:
         if maxsize < 1:
             raise ValueError("client queue size must be at least 1")
         self.number = number
         self.id = f"c{number}"
+        #: Shared by the browsers of one console (it counts the non-finite numbers sent as null).
+        self.encoder = encoder or JsonEncoder()
         self.name = ""
         self.maxsize = maxsize
         self.send_timeout_s = send_timeout_s
@@ -144,7 +171,7 @@ class ClientChannel:
             return
         if len(self._direct) >= MAX_DIRECT:
             self._direct.popleft()
-        self._direct.append(json.dumps(message, separators=(",", ":"), ensure_ascii=False, default=str))
+        self._direct.append(self.encoder.dumps(message))
         self._wake.set()
 
     def flush(self) -> None:
@@ -176,18 +203,13 @@ class ClientChannel:
                             "resyncs": self.resyncs,
                             **snapshot(self),
                         }
-                        await self._send(
-                            websocket,
-                            json.dumps(
-                                msg, separators=(",", ":"), ensure_ascii=False, allow_nan=False, default=str
-                            ),
-                        )
+                        await self._send(websocket, self.encoder.dumps(msg))
                     elif self._frames:
                         n = min(len(self._frames), MAX_BATCH)
                         frames = [self._frames.popleft() for _ in range(n)]
                         text = (
                             f'{{"type":"frames","dropped":{self.dropped},"resyncs":{self.resyncs},'
-                            f'"frames":[{",".join(f.json() for f in frames)}]}}'
+                            f'"frames":[{",".join(f.json(self.encoder) for f in frames)}]}}'
                         )
                         await self._send(websocket, text)
                         self.sent_frames += n

@@ -42,6 +42,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from framework.core.finite import has_non_finite
 from framework.core.registry import did_you_mean
 from framework.dsl.validation import action_validator, parameter_problems, unknown_action
 from framework.runtime.operator import AUTONOMY_LEVELS, AutonomyLevel
@@ -258,6 +259,17 @@ def _number(value: Any, what: str) -> float:
     return float(value)
 
 
+class _NonFiniteError(ValueError):
+    def __init__(self, token: str) -> None:
+        super().__init__(token)
+        self.token = token
+
+
+def _refuse_constant(token: str) -> Any:
+    """``json.loads`` accepts NaN, Infinity and -Infinity, which are not JSON: refuse them."""
+    raise _NonFiniteError(token)
+
+
 def parse_command(
     raw: str | bytes, catalog: ActionCatalog, limits: CommandLimits | None = None
 ) -> tuple[int | str | None, Command]:
@@ -268,7 +280,13 @@ def parse_command(
     if too_large and len(raw) > 4 * lim.max_message_bytes:
         raise CommandError(f"message too large ({len(raw)} bytes, at most {lim.max_message_bytes})")
     try:
-        msg = json.loads(raw)
+        msg = json.loads(raw, parse_constant=_refuse_constant)
+    except _NonFiniteError as exc:
+        again = json.loads(raw, parse_constant=lambda _: None)  # only for the id
+        msg_id = again.get("id") if isinstance(again, dict) else None
+        if not isinstance(msg_id, int | str) or isinstance(msg_id, bool):
+            msg_id = None
+        raise CommandError(f"{exc.token} is not JSON: numbers must be finite", msg_id) from None
     except (ValueError, UnicodeDecodeError):
         raise CommandError("not a JSON message") from None
     if not isinstance(msg, dict):
@@ -281,6 +299,8 @@ def parse_command(
         and len(msg_id) <= 64
     ):
         raise CommandError("'id' must be an integer or a short text")
+    if has_non_finite(msg):  # a number too large for a float (1e999) reads as infinity
+        raise CommandError("a number is out of range: numbers must be finite", msg_id)
     if too_large:  # read only for its id, so the page can tell which command was refused
         raise CommandError(f"message too large ({len(raw)} bytes, at most {lim.max_message_bytes})", msg_id)
     try:

@@ -66,7 +66,7 @@ from framework.runtime.console.auth import (
     is_wildcard,
     resolve_token,
 )
-from framework.runtime.console.channel import ClientChannel, Frame
+from framework.runtime.console.channel import ClientChannel, Frame, JsonEncoder
 from framework.runtime.console.commands import (
     CONTROL_COMMANDS,
     ActionCatalog,
@@ -286,6 +286,8 @@ class ConsoleServer:
         self.loop: asyncio.AbstractEventLoop | None = None
         self.published = 0
         self.publish_errors = 0
+        #: Encodes everything sent to browsers; counts non-finite numbers sent as null.
+        self.encoder = JsonEncoder()
 
     # ================================================================== lifecycle
     @property
@@ -535,6 +537,7 @@ class ConsoleServer:
             "events": self.state.events,
             "frames": self._frame_k,
             "publish_errors": self.publish_errors,
+            "nonfinite": self.encoder.nonfinite,
             "clients": {
                 c.id: {
                     "dropped": c.dropped,
@@ -681,10 +684,10 @@ class ConsoleServer:
                 return JSONResponse({"error": "t must be a number of seconds"}, status_code=400)
             cursor = ReplayCursor(self.replay, self.tree, self.config.state_limits)
             cursor.seek(t)
-            return JSONResponse({"state": cursor.state.snapshot(), "replay": cursor.position()})
-        return JSONResponse(
-            {"state": self.state.snapshot(), "control": self._control(), "stats": self.stats()}
-        )
+            body: dict[str, Any] = {"state": cursor.state.snapshot(), "replay": cursor.position()}
+        else:
+            body = {"state": self.state.snapshot(), "control": self._control(), "stats": self.stats()}
+        return Response(self.encoder.dumps(body), media_type="application/json")
 
     def _hello(self, client: ClientChannel) -> dict[str, Any]:
         return {
@@ -723,6 +726,7 @@ class ConsoleServer:
             self.config.client_queue,
             None if virtual else self.config.send_timeout_s,
             min_interval_s=VIRTUAL_SEND_INTERVAL_S if virtual else 0.0,
+            encoder=self.encoder,
         )
         if self.replay is not None:
             cursor = ReplayCursor(self.replay, self.tree, self.config.state_limits)

@@ -356,6 +356,23 @@ def test_invalid_commands_are_refused_with_a_clear_message(raw: str, expected: s
     assert expected in str(err.value)
 
 
+@pytest.mark.parametrize(
+    ("raw", "expected"),
+    [
+        ('{"id": 2, "cmd": "action", "name": "look_at", "params": {"yaw": NaN}}', "NaN is not JSON"),
+        ('{"id": 2, "cmd": "action", "name": "look_at", "params": {"yaw": -Infinity}}', "-Infinity is not"),
+        ('{"id": 2, "cmd": "action", "name": "look_at", "params": {"yaw": 1e999}}', "out of range"),
+        ('{"id": 2, "cmd": "seek", "t": Infinity}', "Infinity is not JSON: numbers must be finite"),
+    ],
+)
+def test_nan_and_infinity_are_refused_with_the_commands_id(raw: str, expected: str) -> None:
+    with pytest.raises(CommandError, match="numbers must be finite") as err:
+        parse_command(raw, CATALOG)
+    assert expected in str(err.value) and err.value.msg_id == 2 and "\n" not in str(err.value)
+    with pytest.raises(CommandError, match="parameter 'yaw': nan is not a finite number"):
+        CATALOG.validate("look_at", {"yaw": math.nan})  # a caller that parsed it itself
+
+
 def test_an_oversized_command_is_refused_with_its_id() -> None:
     limits = CommandLimits(max_message_bytes=100)
     with pytest.raises(CommandError, match="message too large") as err:
@@ -377,6 +394,16 @@ def test_operator_actions_are_checked_exactly_like_script_input(tmp_path: Path) 
     assert problem.message == "action 'look_at': parameter 'yaw': 5 is greater than the maximum of 2.1"
     names = {s.name for s in registered_actions()}
     assert {"say", "gesture", "look_at", "louder", "nothing"} <= names and not {"ask", "wait"} & names
+    # NaN passes every JSON Schema bound (each comparison with it is false): refused on its own
+    script.write_text('version: "1"\nname: bad\nsteps:\n  - do: look_at\n    params: {yaw: .nan, pitch: -.inf}\n')
+    problems = validate_file(script)
+    assert [f"{p.line}:{p.col}: {p.message}" for p in problems] == [
+        "5:19: action 'look_at': parameter 'yaw': nan is not a finite number",
+        "5:32: action 'look_at': parameter 'pitch': -inf is not a finite number",
+    ]
+    with pytest.raises(CommandError) as err:
+        catalog.validate("look_at", {"yaw": math.nan, "pitch": -math.inf})
+    assert str(err.value) == "; ".join(p.message for p in problems)
 
 
 # ---------------------------------------------------------------------------- replay and config

@@ -5,6 +5,8 @@ anything reaches the planner, bounded queues for slow browsers, access control."
 from __future__ import annotations
 
 import asyncio
+import json
+import math
 import signal
 import socket
 import time
@@ -381,6 +383,39 @@ def test_the_page_its_files_and_headers() -> None:
             assert js.status_code == 200 and js.headers["content-type"].startswith("text/javascript")
             assert (await http.get("/static/../server.py")).status_code == 404
             assert (await http.get("/api/state")).json()["control"]["mode"] == "live"
+
+    run(body())
+
+
+def test_a_nan_in_the_state_is_sent_as_null_and_counted_and_never_breaks_a_page() -> None:
+    """One non-finite number (here in an operator command's parameters) used to make /api/state answer 500 and every
+    WebSocket close after hello, for every browser, until the run ended."""
+
+    async def body() -> None:
+        async with (
+            ConsoleServer(config()) as console,
+            httpx.AsyncClient(base_url=console.url, trust_env=False) as http,
+        ):
+            console.publish(Message("planner/activity", ActivityStarted(name="t"), 0.0, 1))
+            params = {"name": "look_at", "params": {"yaw": math.nan, "pitch": 0}}
+            console.publish(Message("operator/command", OperatorCommand("action", params, "x#1"), 1.0, 2))
+            console.publish(Message("planner/log", LogMessage(message="after"), 2.0, 3))
+            state = await http.get("/api/state")
+            assert state.status_code == 200, state.text
+            assert "NaN" not in state.text and "Infinity" not in state.text
+            body = json.loads(state.text)  # strict: Python's json would read NaN too
+            assert body["state"]["events"] == 3 and console.stats()["nonfinite"] == 1
+            c = await WsClient.open(ws_url(console))
+            assert (await c.next())["type"] == "hello"
+            snap = await c.until(lambda m: m["type"] == "snapshot")
+            assert snap["state"]["events"] == 3
+            params = {"name": "look_at", "params": {"yaw": -math.inf}}
+            console.publish(Message("operator/command", OperatorCommand("action", params, "x#1"), 3.0, 4))
+            console.publish(Message("planner/log", LogMessage(message="still here"), 4.0, 5))
+            await c.until(lambda m: m["type"] == "frames" and m["frames"][-1]["ev"] == 5)
+            assert (await c.command(cmd="ping"))["type"] == "ack"
+            assert console.stats()["nonfinite"] >= 3
+            await c.close()
 
     run(body())
 
