@@ -69,7 +69,31 @@ def resolve_token(
     require: bool | None = None,
     env: dict[str, str] | None = None,
 ) -> tuple[str | None, bool]:
-    """``(token, generated)`` for a console bound to ``host``.
+    """``(token, generated)`` for a console bound to ``host`` (see :func:`find_token`)."""
+    found = find_token(host, token, token_file, require, env)
+    return found.value, found.generated
+
+
+@dataclass(frozen=True)
+class ConsoleToken:
+    """The console's access token and where it comes from."""
+
+    value: str | None
+    generated: bool = False
+    #: Where a given token comes from, as a banner says it: ``$HRI_CONSOLE_TOKEN``, ``the file
+    #: FILE``, ``the console's configuration``; "" for a generated one or none.
+    origin: str = ""
+
+
+def find_token(
+    host: str,
+    token: str | None = None,
+    token_file: Path | str | None = None,
+    require: bool | None = None,
+    env: dict[str, str] | None = None,
+) -> ConsoleToken:
+    """The token of a console bound to ``host``: ``token``, else the first line of
+    ``token_file``, else ``$HRI_CONSOLE_TOKEN``, else (when one is needed) a new one.
 
     ``require``: None means "only when ``host`` is not ``127.0.0.1`` / ``localhost`` /
     ``::1``"; True requires a token on loopback too; False is refused off loopback.
@@ -78,7 +102,7 @@ def resolve_token(
     needed = require if require is not None else host.strip("[]") not in LOOPBACK_NAMES
     if require is False and host.strip("[]") not in LOOPBACK_NAMES:
         raise TokenError(f"binding the console to {host} requires a token")
-    value, source = token, "the console token"
+    value, source, origin = token, "the console token", "the console's configuration"
     if value is None and token_file is not None:
         try:
             lines = Path(token_file).read_text(encoding="utf-8").splitlines()
@@ -86,15 +110,17 @@ def resolve_token(
             why = exc.strerror if isinstance(exc, OSError) else "not a text file"
             raise TokenError(f"{token_file}: cannot read the console token: {why}") from None
         value, source = (lines[0].strip() if lines else ""), f"{token_file}: the console token"
+        origin = f"the file {token_file}"
     if value is None and environ.get(TOKEN_ENV):
         value, source = environ[TOKEN_ENV].strip(), f"the console token in ${TOKEN_ENV}"
+        origin = f"${TOKEN_ENV}"
     if value is None:
         if not needed:
-            return None, False
-        return secrets.token_urlsafe(24), True
+            return ConsoleToken(None)
+        return ConsoleToken(secrets.token_urlsafe(24), generated=True)
     if len(value) < MIN_TOKEN_CHARS or any(c.isspace() for c in value):
         raise TokenError(f"{source} must be at least {MIN_TOKEN_CHARS} characters without spaces")
-    return value, False
+    return ConsoleToken(value, origin=origin)
 
 
 @dataclass(frozen=True)

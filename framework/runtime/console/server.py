@@ -62,9 +62,9 @@ from framework.core.events import ActivityFinished, ActivityStarted, LogMessage,
 from framework.runtime.console.auth import (
     AccessMiddleware,
     AccessPolicy,
+    find_token,
     is_loopback,
     is_wildcard,
-    resolve_token,
 )
 from framework.runtime.console.channel import ClientChannel, Frame, JsonEncoder
 from framework.runtime.console.commands import (
@@ -250,9 +250,10 @@ class ConsoleServer:
         self.interactive = cfg.interactive and replay is None and not cfg.virtual_clock
         self.state = ConsoleState(self.tree, cfg.state_limits)
         self.command_limits = CommandLimits(max_message_bytes=cfg.max_message_bytes)
-        self.token, self.token_generated = resolve_token(
-            cfg.host, cfg.token, cfg.token_file, cfg.require_token
-        )
+        found = find_token(cfg.host, cfg.token, cfg.token_file, cfg.require_token)
+        self.token, self.token_generated = found.value, found.generated
+        #: Where a given token comes from ("" for a generated one or none): see :func:`console_banner`.
+        self.token_origin = found.origin
         self._clients: dict[str, ClientChannel] = {}
         self._cursors: dict[str, ReplayCursor] = {}
         self._n_clients = 0
@@ -906,12 +907,20 @@ class ConsoleServer:
 
 def console_banner(console: ConsoleServer) -> str:
     """The line a CLI prints once when the console is up (bound to every address: with this
-    machine's name, for the other machines of the lab)."""
-    where = console.login_url
+    machine's name, for the other machines of the lab).
+
+    Only a token the console generated itself is printed (in the address: the operator has no
+    other way to learn it); a given token is a secret someone already holds and is never
+    printed: the line says where it comes from instead."""
+    url = console.url
     if is_wildcard(console.config.host):
-        where = where.replace(console.url, f"http://{socket.gethostname()}:{console.port}/", 1)
-    note = " (the token is in the address; it is printed only this once)" if console.token_generated else ""
-    return f"operator console: {where}{note}"
+        url = f"http://{socket.gethostname()}:{console.port}/"
+    if console.token_generated:
+        note = " (the token is in the address; it is printed only this once)"
+        return f"operator console: {url}?token={console.token}{note}"
+    if console.token:
+        return f"operator console: {url} (the access token is the one in {console.token_origin})"
+    return f"operator console: {url}"
 
 
 async def open_live_console(config: ConsoleConfig, bus: EventBus, script: Any) -> ConsoleServer:

@@ -23,7 +23,7 @@ from framework.runtime.console.auth import TOKEN_ENV, TokenError, is_loopback, r
 from framework.runtime.console.commands import ActionSpec
 from framework.runtime.console.config import ConsoleConfig, ConsoleError
 from framework.runtime.console.replay import ReplayLog
-from framework.runtime.console.server import ConsoleServer
+from framework.runtime.console.server import ConsoleServer, console_banner
 from framework.runtime.event_log import read_log
 from framework.runtime.operator import Proposal
 from tests.support.console_kit import WsClient, recorded_run, run
@@ -456,6 +456,34 @@ def test_token_rules_and_sources(tmp_path: Path) -> None:
     with pytest.raises(TokenError, match="cannot read the console token"):
         resolve_token("0.0.0.0", token_file=tmp_path / "missing", env={})
     assert is_loopback("127.1.2.3") and is_loopback("[::1]") and not is_loopback("0.0.0.0")
+
+
+def test_the_banner_prints_only_a_generated_token(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A given token is a secret someone holds already: never printed, not even partially."""
+    monkeypatch.setattr(socket, "gethostname", lambda: "vm")
+    f = tmp_path / "token"
+    f.write_text(TOKEN + "\n")
+    monkeypatch.delenv(TOKEN_ENV, raising=False)
+    wild = {"host": "0.0.0.0", "port": 18798}
+    generated = ConsoleServer(ConsoleConfig(**wild))
+    assert generated.token and console_banner(generated) == (
+        f"operator console: http://vm:18798/?token={generated.token} "
+        "(the token is in the address; it is printed only this once)"
+    )
+    from_file = console_banner(ConsoleServer(ConsoleConfig(**wild, token_file=f)))
+    assert from_file == f"operator console: http://vm:18798/ (the access token is the one in the file {f})"
+    given = console_banner(ConsoleServer(ConsoleConfig(**wild, token=TOKEN)))
+    assert (
+        given
+        == "operator console: http://vm:18798/ (the access token is the one in the console's configuration)"
+    )
+    monkeypatch.setenv(TOKEN_ENV, TOKEN)
+    from_env = console_banner(ConsoleServer(ConsoleConfig(**wild)))
+    assert from_env == f"operator console: http://vm:18798/ (the access token is the one in ${TOKEN_ENV})"
+    for line in (from_file, given, from_env):
+        assert TOKEN[:6] not in line
+    monkeypatch.delenv(TOKEN_ENV)
+    assert console_banner(ConsoleServer(config())) == "operator console: http://127.0.0.1:0/"
 
 
 def test_off_loopback_every_request_and_websocket_needs_the_token() -> None:
