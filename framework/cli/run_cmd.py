@@ -12,6 +12,7 @@ watched in a browser, where one operator can pause it, settle decisions and inte
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -182,7 +183,7 @@ def register(subparsers: Any) -> None:
     c.add_argument(
         "--console-autonomy",
         choices=AUTONOMY_LEVELS,
-        default="auto",
+        default=None,
         help="who decides at the start: auto (the module), confirm (the operator approves or "
         "replaces each proposal before the deadline), manual (the operator picks); "
         "the operator can change it on the page (default auto)",
@@ -190,9 +191,17 @@ def register(subparsers: Any) -> None:
     c.add_argument(
         "--console-deadline",
         type=float,
-        default=10.0,
+        default=None,
         metavar="S",
-        help="wall seconds the operator has to confirm a proposal before it stands (default 10)",
+        help="wall seconds the operator has to confirm a proposal before it stands, 1 to 600 (default 10)",
+    )
+    c.add_argument(
+        "--console-manual-timeout",
+        type=float,
+        default=None,
+        metavar="S",
+        help="in manual autonomy, wall seconds a decision waits for the operator before the "
+        "module's proposal stands (default: wait until the operator chooses)",
     )
     c.add_argument(
         "--console-token-file",
@@ -206,6 +215,7 @@ def register(subparsers: Any) -> None:
     c.add_argument(
         "--console-wait",
         action="store_true",
+        default=None,
         help="start the first talk only once a browser shows the console",
     )
     p.set_defaults(func=run)
@@ -231,7 +241,7 @@ def run(args: argparse.Namespace) -> int:
             "the one in front of the robot (a stand-in's: hri robot serve --persona ...)"
         )
     console = make_console()
-    operator_console = _console_config(args) if args.console is not None else None
+    operator_console = _console_config(args)
     cfg = SessionConfig(
         script=args.script,
         seed=args.seed,
@@ -315,26 +325,45 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _console_config(args: argparse.Namespace) -> Any:
-    """The operator console's configuration from the ``--console*`` options."""
-    from framework.runtime.console.config import ConsoleConfig, parse_bind
+#: The options that only mean something with ``--console`` (argparse dest -> flag).
+CONSOLE_OPTIONS = {
+    "console_autonomy": "--console-autonomy",
+    "console_deadline": "--console-deadline",
+    "console_manual_timeout": "--console-manual-timeout",
+    "console_token_file": "--console-token-file",
+    "console_wait": "--console-wait",
+}
 
+
+def _console_config(args: argparse.Namespace) -> Any:
+    """The operator console's configuration from the ``--console*`` options (None without
+    ``--console``; any other ``--console-*`` option without it is an error, not ignored)."""
+    from framework.runtime.console.config import ConsoleConfig, deadline_problem, parse_bind
+
+    if args.console_deadline is not None:
+        problem = deadline_problem("--console-deadline", args.console_deadline)
+        if problem:
+            raise ConfigError(problem)
+    timeout = args.console_manual_timeout
+    if timeout is not None and not 0 < timeout < math.inf:
+        raise ConfigError(f"--console-manual-timeout must be a positive number of seconds (got {timeout:g})")
+    if args.console is None:
+        given = [flag for dest, flag in CONSOLE_OPTIONS.items() if getattr(args, dest) is not None]
+        if given:
+            raise ConfigError(f"{given[0]} needs --console (without it the run has no operator console)")
+        return None
     try:
         host, port = parse_bind(args.console)
     except ConfigError as exc:
         raise ConfigError(f"--console: {exc}") from None
-    if not 0 < args.console_deadline <= 3600:
-        raise ConfigError(
-            f"--console-deadline must be between 0 and 3600 seconds (got {args.console_deadline:g})"
-        )
-    return ConsoleConfig(
-        host=host,
-        port=port,
-        token_file=args.console_token_file,
-        autonomy=args.console_autonomy,
-        confirm_deadline_s=args.console_deadline,
-        wait_for_viewer=args.console_wait,
-    )
+    given = {
+        "token_file": args.console_token_file,
+        "autonomy": args.console_autonomy,
+        "confirm_deadline_s": args.console_deadline,
+        "manual_timeout_s": timeout,
+        "wait_for_viewer": args.console_wait,
+    }
+    return ConsoleConfig(host=host, port=port, **{k: v for k, v in given.items() if v is not None})
 
 
 def _setup_note(setup_s: float) -> str:

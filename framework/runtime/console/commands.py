@@ -45,6 +45,7 @@ from typing import Any
 from framework.core.finite import has_non_finite
 from framework.core.registry import did_you_mean
 from framework.dsl.validation import action_validator, parameter_problems, unknown_action
+from framework.runtime.console.config import MAX_DEADLINE_S, MIN_DEADLINE_S
 from framework.runtime.operator import AUTONOMY_LEVELS, AutonomyLevel
 
 _EMPTY_SCHEMA: dict[str, Any] = {"type": "object", "properties": {}, "additionalProperties": False}
@@ -99,8 +100,8 @@ class CommandLimits:
     max_say_chars: int = 500
     max_name_chars: int = 40
     max_params_bytes: int = 8 * 1024
-    min_deadline_s: float = 1.0
-    max_deadline_s: float = 600.0
+    min_deadline_s: float = MIN_DEADLINE_S
+    max_deadline_s: float = MAX_DEADLINE_S
 
 
 @dataclass(frozen=True)

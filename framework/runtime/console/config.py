@@ -9,6 +9,7 @@ a robot-side installation does not need).
 from __future__ import annotations
 
 import importlib.util
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -71,6 +72,18 @@ class StateLimits:
     text_chars: int = 600
 
 
+#: The confirm deadline (wall seconds) an operator may set, on the command line and on the page.
+MIN_DEADLINE_S = 1.0
+MAX_DEADLINE_S = 600.0
+
+
+def deadline_problem(what: str, value: float) -> str | None:
+    """Why ``value`` is not a confirm deadline (one wording everywhere), or None."""
+    if MIN_DEADLINE_S <= value <= MAX_DEADLINE_S:
+        return None
+    return f"{what} must be between {MIN_DEADLINE_S:g} and {MAX_DEADLINE_S:g} seconds (got {value:g})"
+
+
 @dataclass(frozen=True)
 class ConsoleConfig:
     """How the console serves and what the operator may do."""
@@ -119,7 +132,10 @@ class ConsoleConfig:
             )
         if not 0 <= self.port <= 65535:
             raise ConfigError(f"console port {self.port} is not in 0..65535")
-        if not 0 < self.confirm_deadline_s <= 3600:
-            raise ConfigError(f"console confirm deadline {self.confirm_deadline_s:g} s is not in (0, 3600] s")
-        if self.manual_timeout_s is not None and self.manual_timeout_s <= 0:
-            raise ConfigError("console manual timeout must be positive")
+        problem = deadline_problem("the console's confirm deadline", self.confirm_deadline_s)
+        if problem:
+            raise ConfigError(problem)
+        if self.manual_timeout_s is not None and not 0 < self.manual_timeout_s < math.inf:
+            raise ConfigError(
+                f"the console's manual timeout must be positive (got {self.manual_timeout_s:g})"
+            )

@@ -62,7 +62,7 @@ from tests.support.console_kit import (
     WsClient,
     run,
 )
-from tests.support.paths import ACTIVITY_SCRIPTS, INTERVIEW
+from tests.support.paths import ACTIVITY_SCRIPTS, INTERVIEW, REPO_ROOT
 
 
 def msg(event: Event, t: float = 0.0) -> Message:
@@ -395,7 +395,9 @@ def test_operator_actions_are_checked_exactly_like_script_input(tmp_path: Path) 
     names = {s.name for s in registered_actions()}
     assert {"say", "gesture", "look_at", "louder", "nothing"} <= names and not {"ask", "wait"} & names
     # NaN passes every JSON Schema bound (each comparison with it is false): refused on its own
-    script.write_text('version: "1"\nname: bad\nsteps:\n  - do: look_at\n    params: {yaw: .nan, pitch: -.inf}\n')
+    script.write_text(
+        'version: "1"\nname: bad\nsteps:\n  - do: look_at\n    params: {yaw: .nan, pitch: -.inf}\n'
+    )
     problems = validate_file(script)
     assert [f"{p.line}:{p.col}: {p.message}" for p in problems] == [
         "5:19: action 'look_at': parameter 'yaw': nan is not a finite number",
@@ -530,3 +532,45 @@ def test_console_errors_on_the_command_line(
     broken.write_text('{"v": 1, "type": "LogMessage", "data": {}}\nnot json\n')
     assert main(["console", str(broken), "--bind", "127.0.0.1:0"]) != 0
     assert f"{broken}:2: not JSON" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("options", "expected"),
+    [
+        (["--console-autonomy", "manual"], "error: --console-autonomy needs --console"),
+        (["--console-wait"], "error: --console-wait needs --console"),
+        (["--console-token-file", "t"], "error: --console-token-file needs --console"),
+        (["--console-manual-timeout", "30"], "error: --console-manual-timeout needs --console"),
+        # a bad value is reported as such, with or without --console
+        (["--console-deadline", "-5", "--console-autonomy", "manual"], "between 1 and 600 seconds (got -5)"),
+        (
+            ["--console", "--console-deadline", "0"],
+            "error: --console-deadline must be between 1 and 600 seconds",
+        ),
+        (["--console", "--console-deadline", "601"], "between 1 and 600 seconds (got 601)"),
+        (["--console", "--console-deadline", "nan"], "between 1 and 600 seconds (got nan)"),
+        (["--console", "--console-manual-timeout", "0"], "must be a positive number of seconds (got 0)"),
+    ],
+)
+def test_console_options_are_never_ignored(
+    options: list[str], expected: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["run", str(INTERVIEW), "-q", *options]) == 2
+    err = capsys.readouterr().err
+    assert expected in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_one_deadline_range_for_the_command_line_the_config_and_the_page() -> None:
+    from framework.runtime.console.config import MAX_DEADLINE_S, MIN_DEADLINE_S
+
+    assert (CommandLimits().min_deadline_s, CommandLimits().max_deadline_s) == (
+        MIN_DEADLINE_S,
+        MAX_DEADLINE_S,
+    )
+    page = (REPO_ROOT / "framework/runtime/console/static/index.html").read_text()
+    assert f'id="deadline" type="number" min="{MIN_DEADLINE_S:g}" max="{MAX_DEADLINE_S:g}"' in page
+    for bad in (0.5, 601.0):
+        with pytest.raises(ConfigError, match="must be between 1 and 600 seconds"):
+            ConsoleConfig(confirm_deadline_s=bad)
+    assert ConsoleConfig(confirm_deadline_s=1).confirm_deadline_s == 1
+    assert ConsoleConfig(manual_timeout_s=5, autonomy="manual").manual_timeout_s == 5
