@@ -137,6 +137,8 @@ class TalkOutcome:
     timed_out: int
     #: The reward of each scored decision, in order (decisions not scored yet are left out).
     rewards: tuple[float, ...]
+    #: Decisions the module made (as the transcript's table counts them; a last one may not
+    #: have been carried out when the talk was stopped while it waited for the operator).
     decisions: int
     duration: float
 
@@ -148,7 +150,7 @@ class TalkOutcome:
             rounds=len(result.rounds),
             timed_out=sum(1 for r in result.rounds if r.timed_out),
             rewards=tuple(d.feedback.reward for d in result.decisions if d.feedback is not None),
-            decisions=len(result.decisions),
+            decisions=result.decisions_made,
             duration=result.duration,
         )
 

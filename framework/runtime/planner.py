@@ -160,6 +160,9 @@ class TalkResult:
     status: str  # completed | failed | cancelled
     rounds: list[RoundRecord] = field(default_factory=list)
     decisions: list[DecisionRecord] = field(default_factory=list)
+    #: Decisions the module made (``DecisionMade`` published, what the transcript counts),
+    #: including one the talk ended before it was carried out (e.g. waiting for the operator).
+    decisions_made: int = 0
     duration: float = 0.0
     error: str | None = None
     variables: dict[str, Any] = field(default_factory=dict)
@@ -286,6 +289,7 @@ class Planner:
         )
         self.rounds: list[RoundRecord] = []
         self._last_decision = ""
+        self._decisions_made = 0
         self._recorder: _Recorder | None = None
         self._waiters: list[_Waiter] = []
         self._interrupts: deque[tuple[Handler, dict[str, Any]]] = deque()
@@ -351,6 +355,7 @@ class Planner:
                 status=status,
                 rounds=list(self.rounds),
                 decisions=list(self.episode.decisions),
+                decisions_made=self._decisions_made,
                 duration=self.clock.now() - t0,
                 error=error,
                 variables=dict(self.variables),
@@ -736,6 +741,7 @@ class Planner:
                 compute_ms=round(compute_ms, 3),
             )
         )
+        self._decisions_made += 1
         if self.operator is not None:
             decision = await self._review(ctx.round, tuple(ctx.candidates), decision, module)
         await self._action(decision.action, {})

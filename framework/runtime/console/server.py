@@ -499,6 +499,9 @@ class ConsoleServer:
         )
         self._pending = p
         self._broadcast_control()
+        limit = "no deadline" if p.deadline is None else f"{p.deadline - now:g} s deadline"
+        nobody = "" if self._controller is not None else "; no browser has control"
+        self._log("info", f"round {proposal.round}: waiting for the operator ({level}, {limit}{nobody})")
         try:
             while not p.future.done():
                 timeout = None if p.deadline is None else p.deadline - loop.time()

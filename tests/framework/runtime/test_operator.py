@@ -148,3 +148,29 @@ def test_interventions_say_act_are_checked_like_script_input_and_stop(tmp_path: 
         "type 'string'"
     ) in errors
     assert any("operator action 'no_such_action' (alice#1) failed: unknown action" in e for e in errors)
+
+
+class AbsentWizard(Wizard):
+    """Manual autonomy with nobody at the page: every review waits until the talk ends."""
+
+    async def review(self, proposal: Proposal) -> OperatorVerdict:
+        self.proposals.append(proposal)
+        await asyncio.Event().wait()
+        raise AssertionError("unreachable")
+
+
+def test_a_talk_stopped_while_a_decision_waits_counts_it_as_the_transcript_does(tmp_path: Path) -> None:
+    """The run's summary line said "0 decisions" where the transcript's table said 1."""
+    from framework.app.session import TalkOutcome
+    from framework.runtime.transcript import Transcript
+
+    wizard = AbsentWizard()
+    result, robot, msgs = run(
+        write(tmp_path, DECIDE), decision=RecordingDecision(["louder"]), operator=wizard, stop_at=500.0
+    )
+    assert result.status == "cancelled" and len(wizard.proposals) == 1 and robot.adaptive == []
+    assert result.decisions == [] and result.decisions_made == 1  # made, never carried out
+    transcript = Transcript(sink=lambda t, actor, text: None)
+    for m in msgs:
+        transcript.handle(m)
+    assert [s.decisions for s in transcript.talks.values()] == [TalkOutcome.of(result).decisions] == [1]

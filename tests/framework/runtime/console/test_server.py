@@ -27,6 +27,7 @@ from framework.runtime.console.server import ConsoleServer, console_banner
 from framework.runtime.event_log import read_log
 from framework.runtime.operator import Proposal
 from tests.support.console_kit import WsClient, recorded_run, run
+from tests.support.waiting import wait_until
 
 LOOK_AT = ActionSpec(
     "look_at",
@@ -146,6 +147,37 @@ def test_autonomy_auto_confirm_with_replace_and_deadline_manual_and_cancel() -> 
             review.cancel()
             await c.until_control(lambda ctl: ctl["pending"] is None)
             await c.close()
+
+    run(body())
+
+
+def test_a_decision_waiting_for_the_operator_says_so_in_the_transcript() -> None:
+    """Manual autonomy with nobody at the page used to wait forever without a word."""
+
+    def waits(seen: list[Message]) -> list[str]:
+        return [
+            m.event.message for m in seen if isinstance(m.event, LogMessage) and "waiting" in m.event.message
+        ]
+
+    async def body() -> None:
+        async with ConsoleServer(config(autonomy="manual")) as console:
+            bus, seen = await recording_bus(console)
+            review = asyncio.ensure_future(console.review(PROPOSAL))
+            await wait_until(lambda: waits(seen))
+            assert waits(seen) == [
+                "round 3: waiting for the operator (manual, no deadline; no browser has control)"
+            ]
+            review.cancel()
+            await bus.stop()
+        async with ConsoleServer(config(autonomy="manual", manual_timeout_s=1.0)) as console:
+            bus, seen = await recording_bus(console)
+            c = await controller(console)
+            v = await console.review(PROPOSAL)
+            assert (v.action, v.verdict) == ("faster", "timeout")
+            await wait_until(lambda: waits(seen))
+            assert waits(seen) == ["round 3: waiting for the operator (manual, 1 s deadline)"]
+            await c.close()
+            await bus.stop()
 
     run(body())
 
