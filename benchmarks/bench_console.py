@@ -171,7 +171,7 @@ def latency(browser: Any, probes: int) -> dict[str, float]:
     )
     seen: dict[str, dict[str, float]] = page.evaluate("() => window.__probes")
     dropped = sum(c["dropped"] for c in console.stats()["clients"].values())
-    console.loop.call_soon_threadsafe(run.session._on_signal)  # Ctrl-C: the run stops cleanly
+    run.session.request_stop()  # as Ctrl-C: the run stops cleanly
     run.thread.join(120)
     page.close()
     dom = sorted(seen[str(k)]["dom"] - sent[k] for k in range(probes))

@@ -318,6 +318,8 @@ class Session:
         self.clock: Clock | None = None
         self._talks_task: asyncio.Task[None] | None = None
         self._planner: Any = None
+        #: The event loop the run runs on (set by :meth:`run`; see :meth:`request_stop`).
+        self._loop: asyncio.AbstractEventLoop | None = None
         self._robot_stop: asyncio.Task[None] | None = None
         self._bus: EventBus | None = None
         self.cast: Cast | None = None
@@ -399,6 +401,22 @@ class Session:
         self.results.append(result)  # the last KEEP_TALKS in full
         self.outcomes.append(TalkOutcome.of(result))
 
+    def request_stop(self) -> None:
+        """Stop the run as Ctrl-C does: the robot stops speaking, the talk ends ``cancelled``
+        with its rounds so far, the log is flushed and :meth:`run` returns ``interrupted``.
+        Safe to call from any thread (e.g. a benchmark or a test driving the run)."""
+        loop = self._loop
+        if loop is None or loop.is_closed():
+            return  # not running (yet, or any more)
+        try:
+            here = asyncio.get_running_loop()
+        except RuntimeError:
+            here = None
+        if here is loop:
+            self._on_signal(0)
+        else:
+            loop.call_soon_threadsafe(self._on_signal, 0)
+
     def _on_signal(self, signum: int) -> None:
         self.interrupted = True  # the handlers are gone: a second Ctrl-C interrupts hard
         if self.cast is not None:  # the robot stops speaking first; the run waits for it at the end
@@ -432,7 +450,7 @@ class Session:
         cfg = self.config
         assert self.cast is not None, "prepare() builds the cast"
         cast = self.cast
-        loop = asyncio.get_running_loop()
+        loop = self._loop = asyncio.get_running_loop()
         stop_signals = contextlib.ExitStack()
         origin = "local" if cfg.broker is None else run_client_id(cfg)
         transport = make_transport(cfg.broker, origin)
@@ -484,7 +502,7 @@ class Session:
             # from here on Ctrl-C stops the talk cleanly; before (e.g. while a decision module
             # trains its model synchronously in setup) it raises KeyboardInterrupt at once
             stop_signals.enter_context(on_stop_signal(loop, self._on_signal))
-            if self.error is not None:  # the robot was lost while the decision module was set up
+            if self.error is not None or self.interrupted:  # the robot was lost / stop was requested
                 return
             self._talks_task = loop.create_task(
                 self._talks(script, bus, clock, robot, participant, decision, world)

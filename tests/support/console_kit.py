@@ -218,7 +218,7 @@ class SessionThread:
 
     def __exit__(self, *exc: object) -> None:
         if not self.result.done() and self.console is not None and self.console.loop is not None:
-            self.console.loop.call_soon_threadsafe(self.session._on_signal)  # Ctrl-C: stop cleanly
+            self.session.request_stop()  # as Ctrl-C: the run stops cleanly
         self._thread.join(DEADLINE_S)
 
 

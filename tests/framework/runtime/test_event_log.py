@@ -14,7 +14,7 @@ def _strict(token: str) -> object:
     raise AssertionError(f"non-JSON token {token} in the log")
 
 
-def test_an_event_with_a_nan_is_logged_as_an_error_event_and_the_log_stays_strict_json(tmp_path: Path) -> None:
+def test_an_event_with_a_nan_is_logged_as_an_error_event_and_the_log_is_strict_json(tmp_path: Path) -> None:
     path = tmp_path / "run.jsonl"
     with EventLogWriter(path) as log:
         log.write(Message("planner/log", LogMessage(message="before"), 1.0, 1, "local"))

@@ -61,6 +61,7 @@ from tests.support.console_kit import (
     SessionThread,
     WsClient,
     run,
+    wait_until,
 )
 from tests.support.paths import ACTIVITY_SCRIPTS, INTERVIEW, REPO_ROOT
 
@@ -495,6 +496,22 @@ def test_the_operator_stops_the_talk_cleanly_and_the_run_ends_there(tmp_path: Pa
     events = [m.event for m in read_log(log)]
     assert [e.command for e in events if isinstance(e, OperatorCommand)] == ["take_control", "stop"]
     assert [e.status for e in events if isinstance(e, ActivityFinished)] == ["cancelled"]
+
+
+def test_request_stop_from_another_thread_ends_a_real_time_run_as_ctrl_c_does(tmp_path: Path) -> None:
+    """What the console benchmark and SessionThread use (they called ``_on_signal()`` without
+    its ``signum``: a TypeError in the loop, and the run went on to its end)."""
+    log = tmp_path / "stopped.jsonl"
+    cfg = SessionConfig(
+        script=INTERVIEW, seed=1, decision="random", realtime=True, transcript=False, log=log,
+        operator_console=ConsoleConfig(port=0),
+    )  # fmt: skip
+    with SessionThread(cfg) as session:
+        wait_until(lambda: session.console.state.activity is not None, "the talk to start")
+        session.session.request_stop()
+        result = session.result.result(timeout=DEADLINE_S)  # the talk at speed 1 lasts ~20 minutes
+    assert result.interrupted and [t.status for t in result.talks] == ["cancelled"]
+    assert [m.event.status for m in read_log(log) if isinstance(m.event, ActivityFinished)] == ["cancelled"]
 
 
 def test_a_watch_only_console_on_the_virtual_clock_keeps_same_seed_logs_alike(tmp_path: Path) -> None:

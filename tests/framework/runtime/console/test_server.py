@@ -420,8 +420,8 @@ def test_the_page_its_files_and_headers() -> None:
 
 
 def test_a_nan_in_the_state_is_sent_as_null_and_counted_and_never_breaks_a_page() -> None:
-    """One non-finite number (here in an operator command's parameters) used to make /api/state answer 500 and every
-    WebSocket close after hello, for every browser, until the run ended."""
+    """One non-finite number (here in an operator command's parameters) used to make /api/state
+    answer 500 and every WebSocket close after hello, for every browser, until the run ended."""
 
     async def body() -> None:
         async with (
