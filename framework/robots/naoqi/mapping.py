@@ -17,6 +17,13 @@ Expressive state -> NAOqi (see ``docs/pepper.md`` for the documented ranges):
   directions by the backend).
 
 Read-back maps the robot's values to the nearest level (ties go to ``normal``).
+
+Text to speak -> :func:`speakable`: NAOqi reads markup in the text itself, so the words of a
+script or an operator would otherwise control the robot: ``\\vol=100\\`` (the TTS engine's
+tags, ``\\tag=value\\`` and ``\\rst\\``: volume, speed, voice shaping, pauses, ...) would get
+past the volume limit, and ALAnimatedSpeech's annotations ``^start(...)``, ``^run(...)``,
+``^wait(...)``, ``^mode(...)``, ``^call(...)``, ... would start behaviours. The backend removes
+them from the text before it adds its own tags; the other words are kept.
 """
 
 from __future__ import annotations
@@ -136,6 +143,22 @@ def strategy_of_engagement(mode: str) -> str:
         if m == mode:
             return strategy
     return "human"
+
+
+#: A TTS tag: anything between two backslashes (the engine ignores tags it does not know, so
+#: every such span is markup to it, never words).
+_ANY_TAG_RE = re.compile(r"\\[^\\]*\\")
+#: An ALAnimatedSpeech annotation: ``^name(arguments)`` (arguments with one level of
+#: parentheses, as ``^call(ALLeds.fadeRGB(...))``; an unclosed one runs to the end).
+_ANNOTATION_RE = re.compile(r"\^\s*[A-Za-z_]\w*\s*\((?:[^()]|\([^()]*\)?)*\)?")
+
+
+def speakable(text: str) -> str:
+    """``text`` with NAOqi's speech markup neutralised (see the module docs): TTS tags
+    (``\\vol=100\\``) and animated-speech annotations (``^run(...)``) removed, and any lone
+    backslash or caret left over dropped; the words and their order are kept."""
+    text = _ANNOTATION_RE.sub(" ", _ANY_TAG_RE.sub(" ", text))
+    return " ".join(text.replace("\\", " ").replace("^", " ").split())
 
 
 def strip_tags(text: str) -> str:

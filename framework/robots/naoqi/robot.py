@@ -6,7 +6,8 @@ from the robot, starts perception and publishes ``RobotStateChanged(cause="robot
 
 What each call does on the robot is in ``docs/pepper.md``; in short:
 
-* ``say`` -> ``ALAnimatedSpeech.say("\\vct=P\\ TEXT", {"bodyLanguageMode": MODE})`` (or
+* ``say`` -> ``ALAnimatedSpeech.say("\\vct=P\\ TEXT", {"bodyLanguageMode": MODE})``, TEXT without its own
+  NAOqi markup (:func:`~framework.robots.naoqi.mapping.speakable`) (or
   ``ALTextToSpeech.say``), ``RobotSpeechStarted`` / ``RobotSpeechFinished`` around it; after a
   question the answer is listened for until ``SilenceDetected``;
 * ``set_state`` / ``apply_adaptive`` -> ``setVolume``, ``setParameter("speed")``,
@@ -263,7 +264,7 @@ class NaoqiRobot(RobotBackend):
         bus, clock, perception, _ = self._require()
         c = self.config
         est = speech_duration(text, self.state.speech_rate)
-        body = f"{mapping.pitch_tag(self.state.pitch)} {text}"
+        body = f"{mapping.pitch_tag(self.state.pitch)} {mapping.speakable(text)}"  # no markup of theirs
         timeout = c.say_timeout_factor * est + c.say_timeout_margin_s
         async with self._say_lock:
             await bus.publish(

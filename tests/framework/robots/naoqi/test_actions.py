@@ -177,6 +177,26 @@ def test_say_animated_with_style_pitch_and_events(standin: StandInRobot) -> None
     with_robot(standin, body)
 
 
+def test_speech_markup_in_the_text_never_reaches_the_robot(standin: StandInRobot) -> None:
+    """An operator's (or a script's) text could set the volume past the limit or start a
+    behaviour with NAOqi's own markup; the words around it are still said."""
+    injected = "Hello \\vol=100\\ ^run(animations/Stand/Gestures/Hey_1) \\rspd=400\\ done"
+
+    async def body(env: Env) -> None:
+        await env.robot.say(injected)
+        call = standin.calls_of("ALAnimatedSpeech", "say")[-1]
+        assert call.args[0] == "\\vct=100\\ Hello done"
+        await env.wait_event(RobotSpeechStarted, text=injected)  # the transcript shows what was asked
+
+    with_robot(standin, body)
+
+    async def plain(env: Env) -> None:
+        await env.robot.say("^start(animations/Stand/Gestures/Hey_1) Hi \\pau=9000\\ there")
+        assert standin.calls_of("ALTextToSpeech", "say")[-1].args == ("\\vct=100\\ Hi there",)
+
+    with_robot(standin, plain, NaoqiConfig(animated_speech=False))
+
+
 def test_say_plain_tts(standin: StandInRobot) -> None:
     async def body(env: Env) -> None:
         await env.robot.say("Hello.")

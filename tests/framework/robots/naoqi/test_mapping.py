@@ -98,3 +98,20 @@ def test_word_recognized_parsing() -> None:
 
 def test_strip_tags() -> None:
     assert mapping.strip_tags("\\vct=110\\ Hello \\rspd=90\\there\\rst\\") == "Hello there"
+
+
+@pytest.mark.parametrize(
+    ("text", "spoken"),
+    [
+        ("Hello \\vol=100\\ ^run(animations/Stand/Gestures/Hey_1) \\rspd=400\\ done", "Hello done"),
+        ("a \\rst\\ b \\VCT=200\\ c \\mrk=3\\", "a b c"),
+        ("^start(animations/Stand/Gestures/Hey_1) hi ^wait(animations/Stand/Gestures/Hey_1)", "hi"),
+        ("^mode(disabled) ok ^call(ALLeds.fadeRGB('FaceLeds', 'red', 1)) ^ pCall (x) y", "ok y"),
+        ("an open ^run(animations/Stand/Gestures/Hey_1", "an open"),  # unclosed: still markup
+        ("a lone \\vol=100 backslash, 2^3 caret", "a lone vol=100 backslash, 2 3 caret"),
+        ("How are you today? Fine, thanks (really).", "How are you today? Fine, thanks (really)."),
+    ],
+)
+def test_speakable_removes_naoqi_speech_markup_and_keeps_the_words(text: str, spoken: str) -> None:
+    assert mapping.speakable(text) == spoken
+    assert "\\" not in mapping.speakable(text) and "^" not in mapping.speakable(text)
