@@ -89,6 +89,49 @@ def finite(x: Any) -> float | None:
     return f if math.isfinite(f) else None
 
 
+#: What the MPC's candidate scores are, recognised from its ``reason`` (``MPC H=1 (model, cost
+#: quality): ...``): column header and explanation. Decision events carry no unit of their own.
+_MPC_SCORES: tuple[tuple[re.Pattern[str], str, str], ...] = (
+    (
+        re.compile(r"^MPC H=1 \(.*cost quality\b"),
+        "expected score",
+        "the predicted reaction's expected label value, P(good) - P(bad) with the default label "
+        "values (option 'label_values'); not an Eq. 1 reward",
+    ),
+    (
+        re.compile(r"^MPC H=1 \(.*cost p_good\b"),
+        "P(good)",
+        "the predicted probability of a good reaction; not an Eq. 1 reward",
+    ),
+    (
+        re.compile(r"^MPC H=1 \(.*cost reward\b"),
+        "predicted reward",
+        "the Eq. 1 reward of the change to the transition model's predicted state",
+    ),
+    (
+        re.compile(r"^MPC H=\d+ \(levels\b"),
+        "plan value",
+        "the value of the best plan that starts with this action: discounted predicted Eq. 1 "
+        "levels over the horizon and the rest of the talk, minus change costs; not a one-round reward",
+    ),
+    (
+        re.compile(r"^MPC H=\d+ \("),
+        "plan value",
+        "the discounted sum, over the horizon, of the cost function of the predicted reactions of "
+        "the best plan that starts with this action; not an Eq. 1 reward",
+    ),
+)
+
+
+def score_meaning(module: str, reason: str) -> dict[str, str]:
+    """``{"label", "title"}``: what a decision's candidate scores are, for the page's column."""
+    for pattern, label, title in _MPC_SCORES:
+        if pattern.search(reason):
+            return {"label": label, "title": title}
+    who = f"the {module} module" if module else "the decision module"
+    return {"label": "score", "title": f"{who}'s own score of each candidate (higher is preferred)"}
+
+
 def _finite_dict(d: Any) -> dict[str, float]:
     if not isinstance(d, Mapping):
         return {}
@@ -455,6 +498,7 @@ class ConsoleState:
             "proposed": ev.action,
             "action": ev.action,
             "reason": self._text(ev.reason),
+            "score_meaning": score_meaning(ev.module, ev.reason),
             "elapsed_ms": finite(ev.compute_ms or ev.elapsed_ms),
             "candidates": cands,
             "operator": None,

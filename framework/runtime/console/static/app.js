@@ -451,6 +451,14 @@
     return el("div", {class: "reaction-cell"}, bar, el("span", {class: "reaction-val", text: good}));
   }
 
+  // what the score column is: the module's own scale (e.g. P(good) - P(bad), a plan value)
+  function renderScoreHead(entry) {
+    const m = (entry && entry.score_meaning) || {label: "score", title: "the decision module's score of each candidate"};
+    const th = $("score-head");
+    th.textContent = m.label;
+    th.title = m.title;
+  }
+
   function renderDecision() {
     const pending = app.control && app.control.pending && !app.selected ? app.control.pending : null;
     const entry = pending ? null : selectedEntry();
@@ -470,6 +478,7 @@
     $("decision-meta").textContent = `talk ${src.talk + 1} · round ${src.round} · ${src.module || "module"}` +
       (entry ? ` · ${fmtTime(entry.t)}` : " · waiting");
     const rows = candidateRows(pending, entry);
+    renderScoreHead(entry || app.state.decisions.find((d) => d.talk === src.talk && d.round === src.round));
     const scale = Math.max(1, ...rows.map((r) => Math.abs(r.score ?? 0)));
     const canAct = pending && iControl() && (pending.level === "confirm" || pending.level === "manual");
     rows.forEach((r, i) => {
@@ -735,9 +744,9 @@
       if (!app.state.adaptations.length) box.append(el("div", {class: "empty", text: "No adaptation yet (it happens between talks with --adapt)."}));
       return;
     }
-    const note = app.state.adaptations.length ? "What it changed: the module's mean expected score per action, talk by talk:"
-      : policy.length > 1 ? "No adaptation in this run; the module's mean expected score per action, talk by talk:"
-        : "Mean expected score per action in this talk (a second talk shows how it moved):";
+    const note = app.state.adaptations.length ? "What it changed: the module's mean score per action, talk by talk:"
+      : policy.length > 1 ? "No adaptation in this run; the module's mean score per action, talk by talk:"
+        : "The module's mean score per action in this talk (a second talk shows how it moved):";
     pol.append(el("div", {class: "hint", text: note}));
     const actions = new Set();
     for (const p of policy) for (const k of Object.keys(p.means)) actions.add(k);

@@ -73,6 +73,11 @@ def test_an_operator_takes_over_a_live_interview_from_the_page(
         # decisions arrive: candidates with expected score and predicted reaction, the step highlighted
         wait_js(page, "document.querySelectorAll('#history li').length >= 1")
         expect(page.locator("#candidates-body tr")).to_have_count(14)
+        # the score column says whose scale it is (this module publishes no meaning of its own)
+        expect(page.locator("#score-head")).to_have_text("score")
+        expect(page.locator("#score-head")).to_have_attribute(
+            "title", "the scoring-test module's own score of each candidate (higher is preferred)"
+        )
         expect(page.locator(".node.current")).to_have_count(1)
         expect(page.locator("#activity-name")).to_have_text("job_interview")
         # a bad action parameter: a clear error on the page, nothing reaches the robot

@@ -244,6 +244,44 @@ def test_the_snapshot_is_bounded_json_and_a_bad_message_is_counted(interview: li
     json.dumps(s.snapshot(), allow_nan=False)
 
 
+@pytest.mark.parametrize(
+    ("reason", "label", "meaning"),
+    [
+        ("MPC H=1 (lightgbm, cost quality): best predicted faster", "expected score", "P(good) - P(bad)"),
+        ("MPC H=1 (lightgbm, cost p_good): best predicted faster", "P(good)", "probability of a good"),
+        ("MPC H=1 (lightgbm, cost reward): best predicted faster", "predicted reward", "Eq. 1 reward of"),
+        (
+            "MPC H=3 (levels, lightgbm, discount 0.9, change cost 0.01): plan a > b > c value +0.412",
+            "plan value",
+            "best plan that starts with this action",
+        ),
+        (
+            "MPC H=2 (lightgbm, cost quality, beam 4, discount 0.9): plan a > b value +0.1",
+            "plan value",
+            "horizon",
+        ),
+        ("random choice", "score", "the random module's own score"),
+    ],
+)
+def test_the_score_column_says_what_the_number_is(reason: str, label: str, meaning: str) -> None:
+    """The default MPC's number is P(good) - P(bad), H>1 a plan value: never an 'expected reward'."""
+    s = ConsoleState(None)
+    module = "random" if reason == "random choice" else "mpc"
+    s.apply(
+        msg(DecisionMade(talk=0, round=1, module=module, action="a", scores={"a": 0.5}, reason=reason), 1.0)
+    )
+    [entry] = s.snapshot()["decisions"]
+    assert entry["score_meaning"]["label"] == label and meaning in entry["score_meaning"]["title"]
+
+
+def test_the_mpc_reasons_the_score_column_recognises() -> None:
+    """The reasons above are the MPC's wording: a change there must change the console too."""
+    source = (REPO_ROOT / "framework/decision/mpc.py").read_text()
+    assert 'reason = f"MPC H=1 ({self._model.name}, cost {cost_name}): best predicted {action}"' in source
+    assert 'f"MPC H={self.horizon} (levels, {self._model.name}, discount' in source
+    assert 'f"MPC H={self.horizon} ({self._model.name}, cost {cost_name}, beam "' in source
+
+
 # ---------------------------------------------------------------------------- script tree
 def test_the_job_interview_tree() -> None:
     tree = script_tree(load_script(INTERVIEW))
