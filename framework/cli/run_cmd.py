@@ -348,9 +348,9 @@ def _console_config(args: argparse.Namespace) -> Any:
     if timeout is not None and not 0 < timeout < math.inf:
         raise ConfigError(f"--console-manual-timeout must be a positive number of seconds (got {timeout:g})")
     if args.console is None:
-        given = [flag for dest, flag in CONSOLE_OPTIONS.items() if getattr(args, dest) is not None]
-        if given:
-            raise ConfigError(f"{given[0]} needs --console (without it the run has no operator console)")
+        flags = [flag for dest, flag in CONSOLE_OPTIONS.items() if getattr(args, dest) is not None]
+        if flags:
+            raise ConfigError(f"{flags[0]} needs --console (without it the run has no operator console)")
         return None
     try:
         host, port = parse_bind(args.console)
