@@ -62,18 +62,6 @@ def is_wildcard(host: str) -> bool:
     return host.strip("[]") in ("0.0.0.0", "::", "")
 
 
-def resolve_token(
-    host: str,
-    token: str | None = None,
-    token_file: Path | str | None = None,
-    require: bool | None = None,
-    env: dict[str, str] | None = None,
-) -> tuple[str | None, bool]:
-    """``(token, generated)`` for a console bound to ``host`` (see :func:`find_token`)."""
-    found = find_token(host, token, token_file, require, env)
-    return found.value, found.generated
-
-
 @dataclass(frozen=True)
 class ConsoleToken:
     """The console's access token and where it comes from."""
@@ -85,7 +73,7 @@ class ConsoleToken:
     origin: str = ""
 
 
-def find_token(
+def resolve_token(
     host: str,
     token: str | None = None,
     token_file: Path | str | None = None,

@@ -62,9 +62,9 @@ from framework.core.events import ActivityFinished, ActivityStarted, LogMessage,
 from framework.runtime.console.auth import (
     AccessMiddleware,
     AccessPolicy,
-    find_token,
     is_loopback,
     is_wildcard,
+    resolve_token,
 )
 from framework.runtime.console.channel import ClientChannel, Frame, JsonEncoder
 from framework.runtime.console.commands import (
@@ -250,7 +250,7 @@ class ConsoleServer:
         self.interactive = cfg.interactive and replay is None and not cfg.virtual_clock
         self.state = ConsoleState(self.tree, cfg.state_limits)
         self.command_limits = CommandLimits(max_message_bytes=cfg.max_message_bytes)
-        found = find_token(cfg.host, cfg.token, cfg.token_file, cfg.require_token)
+        found = resolve_token(cfg.host, cfg.token, cfg.token_file, cfg.require_token)
         self.token, self.token_generated = found.value, found.generated
         #: Where a given token comes from ("" for a generated one or none): see :func:`console_banner`.
         self.token_origin = found.origin

@@ -19,7 +19,7 @@ import pytest
 from framework.core.bus import EventBus
 from framework.core.clock import WallClock
 from framework.core.events import ActivityStarted, LogMessage, Message, OperatorCommand
-from framework.runtime.console.auth import TOKEN_ENV, TokenError, is_loopback, resolve_token
+from framework.runtime.console.auth import TOKEN_ENV, ConsoleToken, TokenError, is_loopback, resolve_token
 from framework.runtime.console.commands import ActionSpec
 from framework.runtime.console.config import ConsoleConfig, ConsoleError
 from framework.runtime.console.replay import ReplayLog
@@ -475,14 +475,18 @@ def test_on_the_virtual_clock_the_console_is_watch_only_and_sends_snapshots(inte
 
 # ---------------------------------------------------------------------------- access
 def test_token_rules_and_sources(tmp_path: Path) -> None:
-    assert resolve_token("127.0.0.1", env={}) == (None, False)
-    token, generated = resolve_token("0.0.0.0", env={})
-    assert generated and token is not None and len(token) >= 24
-    assert resolve_token("127.0.0.2", env={})[1] and resolve_token("127.0.0.1", require=True, env={})[1]
+    assert resolve_token("127.0.0.1", env={}) == ConsoleToken(None)
+    new = resolve_token("0.0.0.0", env={})
+    assert new.generated and new.value is not None and len(new.value) >= 24 and new.origin == ""
+    assert resolve_token("127.0.0.2", env={}).generated
+    assert resolve_token("127.0.0.1", require=True, env={}).generated
     f = tmp_path / "token"
     f.write_text(TOKEN + "\n")
-    assert resolve_token("0.0.0.0", token_file=f, env={TOKEN_ENV: "x" * 20}) == (TOKEN, False)
-    assert resolve_token("127.0.0.1", env={TOKEN_ENV: TOKEN}) == (TOKEN, False)  # given: required
+    from_file = resolve_token("0.0.0.0", token_file=f, env={TOKEN_ENV: "x" * 20})
+    assert from_file == ConsoleToken(TOKEN, origin=f"the file {f}")
+    from_env = resolve_token("127.0.0.1", env={TOKEN_ENV: TOKEN})  # given: required on loopback too
+    assert from_env == ConsoleToken(TOKEN, origin=f"${TOKEN_ENV}")
+    assert resolve_token("0.0.0.0", TOKEN, env={}).origin == "the console's configuration"
     with pytest.raises(TokenError, match=f"the console token in \\${TOKEN_ENV} must be at least 16"):
         resolve_token("0.0.0.0", env={TOKEN_ENV: "short"})
     with pytest.raises(TokenError, match="cannot read the console token"):
