@@ -66,7 +66,7 @@ from framework.runtime.console.auth import (
     is_wildcard,
     resolve_token,
 )
-from framework.runtime.console.channel import ClientChannel, Frame
+from framework.runtime.console.channel import ClientChannel, Frame, JsonEncoder
 from framework.runtime.console.commands import (
     CONTROL_COMMANDS,
     ActionCatalog,
@@ -253,9 +253,10 @@ class ConsoleServer:
         self.interactive = cfg.interactive and replay is None and not cfg.virtual_clock
         self.state = ConsoleState(self.tree, cfg.state_limits)
         self.command_limits = CommandLimits(max_message_bytes=cfg.max_message_bytes)
-        self.token, self.token_generated = resolve_token(
-            cfg.host, cfg.token, cfg.token_file, cfg.require_token
-        )
+        found = resolve_token(cfg.host, cfg.token, cfg.token_file, cfg.require_token)
+        self.token, self.token_generated = found.value, found.generated
+        #: Where a given token comes from ("" for a generated one or none): see :func:`console_banner`.
+        self.token_origin = found.origin
         self._clients: dict[str, ClientChannel] = {}
         self._cursors: dict[str, ReplayCursor] = {}
         self._n_clients = 0
@@ -289,6 +290,8 @@ class ConsoleServer:
         self.loop: asyncio.AbstractEventLoop | None = None
         self.published = 0
         self.publish_errors = 0
+        #: Encodes everything sent to browsers; counts non-finite numbers sent as null.
+        self.encoder = JsonEncoder()
 
     # ================================================================== lifecycle
     @property
@@ -499,6 +502,9 @@ class ConsoleServer:
         )
         self._pending = p
         self._broadcast_control()
+        limit = "no deadline" if p.deadline is None else f"{p.deadline - now:g} s deadline"
+        nobody = "" if self._controller is not None else "; no browser has control"
+        self._log("info", f"round {proposal.round}: waiting for the operator ({level}, {limit}{nobody})")
         try:
             while not p.future.done():
                 timeout = None if p.deadline is None else p.deadline - loop.time()
@@ -538,6 +544,7 @@ class ConsoleServer:
             "events": self.state.events,
             "frames": self._frame_k,
             "publish_errors": self.publish_errors,
+            "nonfinite": self.encoder.nonfinite,
             "clients": {
                 c.id: {
                     "dropped": c.dropped,
@@ -684,10 +691,10 @@ class ConsoleServer:
                 return JSONResponse({"error": "t must be a number of seconds"}, status_code=400)
             cursor = ReplayCursor(self.replay, self.tree, self.config.state_limits)
             cursor.seek(t)
-            return JSONResponse({"state": cursor.state.snapshot(), "replay": cursor.position()})
-        return JSONResponse(
-            {"state": self.state.snapshot(), "control": self._control(), "stats": self.stats()}
-        )
+            body: dict[str, Any] = {"state": cursor.state.snapshot(), "replay": cursor.position()}
+        else:
+            body = {"state": self.state.snapshot(), "control": self._control(), "stats": self.stats()}
+        return Response(self.encoder.dumps(body), media_type="application/json")
 
     def _hello(self, client: ClientChannel) -> dict[str, Any]:
         return {
@@ -726,6 +733,7 @@ class ConsoleServer:
             self.config.client_queue,
             None if virtual else self.config.send_timeout_s,
             min_interval_s=VIRTUAL_SEND_INTERVAL_S if virtual else 0.0,
+            encoder=self.encoder,
         )
         if self.replay is not None:
             cursor = ReplayCursor(self.replay, self.tree, self.config.state_limits)
@@ -905,12 +913,20 @@ class ConsoleServer:
 
 def console_banner(console: ConsoleServer) -> str:
     """The line a CLI prints once when the console is up (bound to every address: with this
-    machine's name, for the other machines of the lab)."""
-    where = console.login_url
+    machine's name, for the other machines of the lab).
+
+    Only a token the console generated itself is printed (in the address: the operator has no
+    other way to learn it); a given token is a secret someone already holds and is never
+    printed: the line says where it comes from instead."""
+    url = console.url
     if is_wildcard(console.config.host):
-        where = where.replace(console.url, f"http://{socket.gethostname()}:{console.port}/", 1)
-    note = " (the token is in the address; it is printed only this once)" if console.token_generated else ""
-    return f"operator console: {where}{note}"
+        url = f"http://{socket.gethostname()}:{console.port}/"
+    if console.token_generated:
+        note = " (the token is in the address; it is printed only this once)"
+        return f"operator console: {url}?token={console.token}{note}"
+    if console.token:
+        return f"operator console: {url} (the access token is the one in {console.token_origin})"
+    return f"operator console: {url}"
 
 
 async def open_live_console(config: ConsoleConfig, bus: EventBus, script: ActivityScript) -> ConsoleServer:

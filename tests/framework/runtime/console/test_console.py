@@ -61,8 +61,9 @@ from tests.support.console_kit import (
     SessionThread,
     WsClient,
     run,
+    wait_until,
 )
-from tests.support.paths import ACTIVITY_SCRIPTS, INTERVIEW
+from tests.support.paths import ACTIVITY_SCRIPTS, INTERVIEW, REPO_ROOT
 
 
 def msg(event: Event, t: float = 0.0) -> Message:
@@ -243,6 +244,44 @@ def test_the_snapshot_is_bounded_json_and_a_bad_message_is_counted(interview: li
     json.dumps(s.snapshot(), allow_nan=False)
 
 
+@pytest.mark.parametrize(
+    ("reason", "label", "meaning"),
+    [
+        ("MPC H=1 (lightgbm, cost quality): best predicted faster", "expected score", "P(good) - P(bad)"),
+        ("MPC H=1 (lightgbm, cost p_good): best predicted faster", "P(good)", "probability of a good"),
+        ("MPC H=1 (lightgbm, cost reward): best predicted faster", "predicted reward", "Eq. 1 reward of"),
+        (
+            "MPC H=3 (levels, lightgbm, discount 0.9, change cost 0.01): plan a > b > c value +0.412",
+            "plan value",
+            "best plan that starts with this action",
+        ),
+        (
+            "MPC H=2 (lightgbm, cost quality, beam 4, discount 0.9): plan a > b value +0.1",
+            "plan value",
+            "horizon",
+        ),
+        ("random choice", "score", "the random module's own score"),
+    ],
+)
+def test_the_score_column_says_what_the_number_is(reason: str, label: str, meaning: str) -> None:
+    """The default MPC's number is P(good) - P(bad), H>1 a plan value: never an 'expected reward'."""
+    s = ConsoleState(None)
+    module = "random" if reason == "random choice" else "mpc"
+    s.apply(
+        msg(DecisionMade(talk=0, round=1, module=module, action="a", scores={"a": 0.5}, reason=reason), 1.0)
+    )
+    [entry] = s.snapshot()["decisions"]
+    assert entry["score_meaning"]["label"] == label and meaning in entry["score_meaning"]["title"]
+
+
+def test_the_mpc_reasons_the_score_column_recognises() -> None:
+    """The reasons above are the MPC's wording: a change there must change the console too."""
+    source = (REPO_ROOT / "framework/decision/mpc.py").read_text()
+    assert 'reason = f"MPC H=1 ({self._model.name}, cost {cost_name}): best predicted {action}"' in source
+    assert 'f"MPC H={self.horizon} (levels, {self._model.name}, discount' in source
+    assert 'f"MPC H={self.horizon} ({self._model.name}, cost {cost_name}, beam "' in source
+
+
 # ---------------------------------------------------------------------------- script tree
 def test_the_job_interview_tree() -> None:
     tree = script_tree(load_script(INTERVIEW))
@@ -356,6 +395,23 @@ def test_invalid_commands_are_refused_with_a_clear_message(raw: str, expected: s
     assert expected in str(err.value)
 
 
+@pytest.mark.parametrize(
+    ("raw", "expected"),
+    [
+        ('{"id": 2, "cmd": "action", "name": "look_at", "params": {"yaw": NaN}}', "NaN is not JSON"),
+        ('{"id": 2, "cmd": "action", "name": "look_at", "params": {"yaw": -Infinity}}', "-Infinity is not"),
+        ('{"id": 2, "cmd": "action", "name": "look_at", "params": {"yaw": 1e999}}', "out of range"),
+        ('{"id": 2, "cmd": "seek", "t": Infinity}', "Infinity is not JSON: numbers must be finite"),
+    ],
+)
+def test_nan_and_infinity_are_refused_with_the_commands_id(raw: str, expected: str) -> None:
+    with pytest.raises(CommandError, match="numbers must be finite") as err:
+        parse_command(raw, CATALOG)
+    assert expected in str(err.value) and err.value.msg_id == 2 and "\n" not in str(err.value)
+    with pytest.raises(CommandError, match="parameter 'yaw': nan is not a finite number"):
+        CATALOG.validate("look_at", {"yaw": math.nan})  # a caller that parsed it itself
+
+
 def test_an_oversized_command_is_refused_with_its_id() -> None:
     limits = CommandLimits(max_message_bytes=100)
     with pytest.raises(CommandError, match="message too large") as err:
@@ -377,6 +433,18 @@ def test_operator_actions_are_checked_exactly_like_script_input(tmp_path: Path) 
     assert problem.message == "action 'look_at': parameter 'yaw': 5 is greater than the maximum of 2.1"
     names = {s.name for s in registered_actions()}
     assert {"say", "gesture", "look_at", "louder", "nothing"} <= names and not {"ask", "wait"} & names
+    # NaN passes every JSON Schema bound (each comparison with it is false): refused on its own
+    script.write_text(
+        'version: "1"\nname: bad\nsteps:\n  - do: look_at\n    params: {yaw: .nan, pitch: -.inf}\n'
+    )
+    problems = validate_file(script)
+    assert [f"{p.line}:{p.col}: {p.message}" for p in problems] == [
+        "5:19: action 'look_at': parameter 'yaw': nan is not a finite number",
+        "5:32: action 'look_at': parameter 'pitch': -inf is not a finite number",
+    ]
+    with pytest.raises(CommandError) as err:
+        catalog.validate("look_at", {"yaw": math.nan, "pitch": -math.inf})
+    assert str(err.value) == "; ".join(p.message for p in problems)
 
 
 # ---------------------------------------------------------------------------- replay and config
@@ -468,6 +536,22 @@ def test_the_operator_stops_the_talk_cleanly_and_the_run_ends_there(tmp_path: Pa
     assert [e.status for e in events if isinstance(e, ActivityFinished)] == ["cancelled"]
 
 
+def test_request_stop_from_another_thread_ends_a_real_time_run_as_ctrl_c_does(tmp_path: Path) -> None:
+    """What the console benchmark and SessionThread use (they called ``_on_signal()`` without
+    its ``signum``: a TypeError in the loop, and the run went on to its end)."""
+    log = tmp_path / "stopped.jsonl"
+    cfg = SessionConfig(
+        script=INTERVIEW, seed=1, decision="random", realtime=True, transcript=False, log=log,
+        operator_console=ConsoleConfig(port=0),
+    )  # fmt: skip
+    with SessionThread(cfg) as session:
+        wait_until(lambda: session.console.state.activity is not None, "the talk to start")
+        session.session.request_stop()
+        result = session.result.result(timeout=DEADLINE_S)  # the talk at speed 1 lasts ~20 minutes
+    assert result.interrupted and [t.status for t in result.talks] == ["cancelled"]
+    assert [m.event.status for m in read_log(log) if isinstance(m.event, ActivityFinished)] == ["cancelled"]
+
+
 def test_a_watch_only_console_on_the_virtual_clock_keeps_same_seed_logs_alike(tmp_path: Path) -> None:
     def once(name: str) -> bytes:
         cfg = SessionConfig(
@@ -503,3 +587,45 @@ def test_console_errors_on_the_command_line(
     broken.write_text('{"v": 1, "type": "LogMessage", "data": {}}\nnot json\n')
     assert main(["console", str(broken), "--bind", "127.0.0.1:0"]) != 0
     assert f"{broken}:2:1: not JSON (Expecting value)" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("options", "expected"),
+    [
+        (["--console-autonomy", "manual"], "error: --console-autonomy needs --console"),
+        (["--console-wait"], "error: --console-wait needs --console"),
+        (["--console-token-file", "t"], "error: --console-token-file needs --console"),
+        (["--console-manual-timeout", "30"], "error: --console-manual-timeout needs --console"),
+        # a bad value is reported as such, with or without --console
+        (["--console-deadline", "-5", "--console-autonomy", "manual"], "between 1 and 600 seconds (got -5)"),
+        (
+            ["--console", "--console-deadline", "0"],
+            "error: --console-deadline must be between 1 and 600 seconds",
+        ),
+        (["--console", "--console-deadline", "601"], "between 1 and 600 seconds (got 601)"),
+        (["--console", "--console-deadline", "nan"], "between 1 and 600 seconds (got nan)"),
+        (["--console", "--console-manual-timeout", "0"], "must be a positive number of seconds (got 0)"),
+    ],
+)
+def test_console_options_are_never_ignored(
+    options: list[str], expected: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["run", str(INTERVIEW), "-q", *options]) == 2
+    err = capsys.readouterr().err
+    assert expected in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_one_deadline_range_for_the_command_line_the_config_and_the_page() -> None:
+    from framework.runtime.console.config import MAX_DEADLINE_S, MIN_DEADLINE_S
+
+    assert (CommandLimits().min_deadline_s, CommandLimits().max_deadline_s) == (
+        MIN_DEADLINE_S,
+        MAX_DEADLINE_S,
+    )
+    page = (REPO_ROOT / "framework/runtime/console/static/index.html").read_text()
+    assert f'id="deadline" type="number" min="{MIN_DEADLINE_S:g}" max="{MAX_DEADLINE_S:g}"' in page
+    for bad in (0.5, 601.0):
+        with pytest.raises(ConfigError, match="must be between 1 and 600 seconds"):
+            ConsoleConfig(confirm_deadline_s=bad)
+    assert ConsoleConfig(confirm_deadline_s=1).confirm_deadline_s == 1
+    assert ConsoleConfig(manual_timeout_s=5, autonomy="manual").manual_timeout_s == 5

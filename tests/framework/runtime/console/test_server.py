@@ -5,6 +5,8 @@ anything reaches the planner, bounded queues for slow browsers, access control."
 from __future__ import annotations
 
 import asyncio
+import json
+import math
 import os
 import signal
 import socket
@@ -20,15 +22,16 @@ import pytest
 from framework.core.bus import EventBus
 from framework.core.clock import WallClock
 from framework.core.events import ActivityStarted, LogMessage, Message, OperatorCommand
-from framework.runtime.console.auth import TOKEN_ENV, TokenError, is_loopback, resolve_token
+from framework.runtime.console.auth import TOKEN_ENV, ConsoleToken, TokenError, is_loopback, resolve_token
 from framework.runtime.console.commands import ActionSpec
 from framework.runtime.console.config import ConsoleConfig, ConsoleError
 from framework.runtime.console.replay import ReplayLog
-from framework.runtime.console.server import ConsoleServer
+from framework.runtime.console.server import ConsoleServer, console_banner
 from framework.runtime.event_log import read_log
 from framework.runtime.operator import Proposal
 from tests.support.console_kit import DEADLINE_S, WsClient, recorded_run, run
 from tests.support.paths import REPO_ROOT
+from tests.support.waiting import wait_until
 
 LOOK_AT = ActionSpec(
     "look_at",
@@ -148,6 +151,37 @@ def test_autonomy_auto_confirm_with_replace_and_deadline_manual_and_cancel() -> 
             review.cancel()
             await c.until_control(lambda ctl: ctl["pending"] is None)
             await c.close()
+
+    run(body())
+
+
+def test_a_decision_waiting_for_the_operator_says_so_in_the_transcript() -> None:
+    """Manual autonomy with nobody at the page used to wait forever without a word."""
+
+    def waits(seen: list[Message]) -> list[str]:
+        return [
+            m.event.message for m in seen if isinstance(m.event, LogMessage) and "waiting" in m.event.message
+        ]
+
+    async def body() -> None:
+        async with ConsoleServer(config(autonomy="manual")) as console:
+            bus, seen = await recording_bus(console)
+            review = asyncio.ensure_future(console.review(PROPOSAL))
+            await wait_until(lambda: waits(seen))
+            assert waits(seen) == [
+                "round 3: waiting for the operator (manual, no deadline; no browser has control)"
+            ]
+            review.cancel()
+            await bus.stop()
+        async with ConsoleServer(config(autonomy="manual", manual_timeout_s=1.0)) as console:
+            bus, seen = await recording_bus(console)
+            c = await controller(console)
+            v = await console.review(PROPOSAL)
+            assert (v.action, v.verdict) == ("faster", "timeout")
+            await wait_until(lambda: waits(seen))
+            assert waits(seen) == ["round 3: waiting for the operator (manual, 1 s deadline)"]
+            await c.close()
+            await bus.stop()
 
     run(body())
 
@@ -389,6 +423,39 @@ def test_the_page_its_files_and_headers() -> None:
     run(body())
 
 
+def test_a_nan_in_the_state_is_sent_as_null_and_counted_and_never_breaks_a_page() -> None:
+    """One non-finite number (here in an operator command's parameters) used to make /api/state
+    answer 500 and every WebSocket close after hello, for every browser, until the run ended."""
+
+    async def body() -> None:
+        async with (
+            ConsoleServer(config()) as console,
+            httpx.AsyncClient(base_url=console.url, trust_env=False) as http,
+        ):
+            console.publish(Message("planner/activity", ActivityStarted(name="t"), 0.0, 1))
+            params = {"name": "look_at", "params": {"yaw": math.nan, "pitch": 0}}
+            console.publish(Message("operator/command", OperatorCommand("action", params, "x#1"), 1.0, 2))
+            console.publish(Message("planner/log", LogMessage(message="after"), 2.0, 3))
+            state = await http.get("/api/state")
+            assert state.status_code == 200, state.text
+            assert "NaN" not in state.text and "Infinity" not in state.text
+            body = json.loads(state.text)  # strict: Python's json would read NaN too
+            assert body["state"]["events"] == 3 and console.stats()["nonfinite"] == 1
+            c = await WsClient.open(ws_url(console))
+            assert (await c.next())["type"] == "hello"
+            snap = await c.until(lambda m: m["type"] == "snapshot")
+            assert snap["state"]["events"] == 3
+            params = {"name": "look_at", "params": {"yaw": -math.inf}}
+            console.publish(Message("operator/command", OperatorCommand("action", params, "x#1"), 3.0, 4))
+            console.publish(Message("planner/log", LogMessage(message="still here"), 4.0, 5))
+            await c.until(lambda m: m["type"] == "frames" and m["frames"][-1]["ev"] == 5)
+            assert (await c.command(cmd="ping"))["type"] == "ack"
+            assert console.stats()["nonfinite"] >= 3
+            await c.close()
+
+    run(body())
+
+
 def test_on_the_virtual_clock_the_console_is_watch_only_and_sends_snapshots(interview: list[Message]) -> None:
     async def body() -> None:
         async with ConsoleServer(config(virtual_clock=True, autonomy="confirm")) as console:
@@ -412,19 +479,51 @@ def test_on_the_virtual_clock_the_console_is_watch_only_and_sends_snapshots(inte
 
 # ---------------------------------------------------------------------------- access
 def test_token_rules_and_sources(tmp_path: Path) -> None:
-    assert resolve_token("127.0.0.1", env={}) == (None, False)
-    token, generated = resolve_token("0.0.0.0", env={})
-    assert generated and token is not None and len(token) >= 24
-    assert resolve_token("127.0.0.2", env={})[1] and resolve_token("127.0.0.1", require=True, env={})[1]
+    assert resolve_token("127.0.0.1", env={}) == ConsoleToken(None)
+    new = resolve_token("0.0.0.0", env={})
+    assert new.generated and new.value is not None and len(new.value) >= 24 and new.origin == ""
+    assert resolve_token("127.0.0.2", env={}).generated
+    assert resolve_token("127.0.0.1", require=True, env={}).generated
     f = tmp_path / "token"
     f.write_text(TOKEN + "\n")
-    assert resolve_token("0.0.0.0", token_file=f, env={TOKEN_ENV: "x" * 20}) == (TOKEN, False)
-    assert resolve_token("127.0.0.1", env={TOKEN_ENV: TOKEN}) == (TOKEN, False)  # given: required
+    from_file = resolve_token("0.0.0.0", token_file=f, env={TOKEN_ENV: "x" * 20})
+    assert from_file == ConsoleToken(TOKEN, origin=f"the file {f}")
+    from_env = resolve_token("127.0.0.1", env={TOKEN_ENV: TOKEN})  # given: required on loopback too
+    assert from_env == ConsoleToken(TOKEN, origin=f"${TOKEN_ENV}")
+    assert resolve_token("0.0.0.0", TOKEN, env={}).origin == "the console's configuration"
     with pytest.raises(TokenError, match=f"the console token in \\${TOKEN_ENV} must be at least 16"):
         resolve_token("0.0.0.0", env={TOKEN_ENV: "short"})
     with pytest.raises(TokenError, match="cannot read the console token"):
         resolve_token("0.0.0.0", token_file=tmp_path / "missing", env={})
     assert is_loopback("127.1.2.3") and is_loopback("[::1]") and not is_loopback("0.0.0.0")
+
+
+def test_the_banner_prints_only_a_generated_token(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A given token is a secret someone holds already: never printed, not even partially."""
+    monkeypatch.setattr(socket, "gethostname", lambda: "vm")
+    f = tmp_path / "token"
+    f.write_text(TOKEN + "\n")
+    monkeypatch.delenv(TOKEN_ENV, raising=False)
+    wild = {"host": "0.0.0.0", "port": 18798}
+    generated = ConsoleServer(ConsoleConfig(**wild))
+    assert generated.token and console_banner(generated) == (
+        f"operator console: http://vm:18798/?token={generated.token} "
+        "(the token is in the address; it is printed only this once)"
+    )
+    from_file = console_banner(ConsoleServer(ConsoleConfig(**wild, token_file=f)))
+    assert from_file == f"operator console: http://vm:18798/ (the access token is the one in the file {f})"
+    given = console_banner(ConsoleServer(ConsoleConfig(**wild, token=TOKEN)))
+    assert (
+        given
+        == "operator console: http://vm:18798/ (the access token is the one in the console's configuration)"
+    )
+    monkeypatch.setenv(TOKEN_ENV, TOKEN)
+    from_env = console_banner(ConsoleServer(ConsoleConfig(**wild)))
+    assert from_env == f"operator console: http://vm:18798/ (the access token is the one in ${TOKEN_ENV})"
+    for line in (from_file, given, from_env):
+        assert TOKEN[:6] not in line
+    monkeypatch.delenv(TOKEN_ENV)
+    assert console_banner(ConsoleServer(config())) == "operator console: http://127.0.0.1:0/"
 
 
 def test_off_loopback_every_request_and_websocket_needs_the_token() -> None:
