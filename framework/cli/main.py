@@ -4,7 +4,8 @@ Every sub-command is a module in this package exposing ``register(subparsers)``,
 its parser and sets ``func`` (a callable taking the parsed arguments and returning an exit
 code). User errors (:class:`~framework.core.errors.HriError`) print as one-line messages with a
 non-zero exit; Ctrl-C exits 130, SIGTERM 143; an unexpected failure prints a short internal-error line
-(``--debug`` shows the traceback).
+(``--debug`` shows the traceback). The ``hri`` console script is :mod:`framework.cli.entry`,
+which handles stop signals while this module is imported.
 """
 
 from __future__ import annotations

@@ -214,3 +214,64 @@ def test_die_with_parent_in_a_plain_pool(tmp_path: Path) -> None:
         except OSError:
             pass
         proc.wait(timeout=30)
+
+
+#: The console script of this environment (``[project.scripts]``), as a user runs it.
+HRI_SCRIPT = Path(sys.executable).with_name("hri")
+
+#: A ``sitecustomize`` that stops the start-up at the import of one module (``$PAUSE_AT``) and
+#: says so (creates ``$PAUSED``): the signal then lands at that moment whatever the machine's speed.
+PAUSE_AT_IMPORT = """\
+import os, sys, time
+class _PauseAt:
+    def find_spec(self, name, path=None, target=None):
+        if name == os.environ["PAUSE_AT"]:
+            sys.meta_path.remove(self)
+            open(os.environ["PAUSED"], "w").close()
+            time.sleep(120)
+        return None
+sys.meta_path.insert(0, _PauseAt())
+"""
+
+
+@pytest.mark.parametrize(
+    ("module", "sig"),
+    [
+        ("framework.cli.main", signal.SIGINT),  # the first thing the console script imports
+        ("framework.core.errors", signal.SIGINT),  # in the middle of framework.cli.main's imports
+        ("logging", signal.SIGTERM),
+        ("framework.cli.run_cmd", signal.SIGINT),  # main() builds the parser: its own handlers
+    ],
+)
+def test_a_stop_signal_during_start_up_prints_one_line(
+    tmp_path: Path, procs: list[subprocess.Popen[str]], module: str, sig: int
+) -> None:
+    """Ctrl-C in the first instants of ``hri``: before, a KeyboardInterrupt traceback from the
+    imports of framework.cli.main (and exit by SIGINT); now ``interrupted`` and 130 (143)."""
+    assert "framework.cli.entry" in HRI_SCRIPT.read_text(), (
+        f"{HRI_SCRIPT} is stale: reinstall the package (pip install -e .)"
+    )
+    (tmp_path / "sitecustomize.py").write_text(PAUSE_AT_IMPORT)
+    paused = tmp_path / "paused"
+    env = {
+        **_env(tmp_path),
+        "PYTHONPATH": os.pathsep.join(filter(None, [str(tmp_path), os.environ.get("PYTHONPATH")])),
+        "PAUSE_AT": module,
+        "PAUSED": str(paused),
+    }
+    proc = subprocess.Popen(
+        [str(HRI_SCRIPT), "run", SCRIPT, "-q"],
+        cwd=REPO_ROOT,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    procs.append(proc)
+    wait_until(lambda: paused.exists() or proc.poll() is not None, 120, f"the import of {module}")
+    os.kill(proc.pid, sig)
+    _, err = proc.communicate(timeout=120)
+    assert "Traceback" not in err, err
+    assert proc.returncode == 128 + sig, (proc.returncode, err)
+    assert err.strip().splitlines() == ["interrupted"], err
