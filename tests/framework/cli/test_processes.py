@@ -275,3 +275,52 @@ def test_a_stop_signal_during_start_up_prints_one_line(
     assert "Traceback" not in err, err
     assert proc.returncode == 128 + sig, (proc.returncode, err)
     assert err.strip().splitlines() == ["interrupted"], err
+
+
+def _complete_lines(path: Path) -> list[str]:
+    """The lines of a file that end with a newline (a line being written is not one yet)."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError:
+        return []
+    return text.splitlines()[: text.count("\n")]
+
+
+def test_a_real_time_run_killed_with_sigkill_leaves_its_log_up_to_the_kill(
+    tmp_path: Path, procs: list[subprocess.Popen[str]]
+) -> None:
+    """``kill -9`` of a real-time run: every line of the log is complete JSON, and the log holds
+    the events up to about a second before the kill, not only those up to the last round
+    boundary (the writer flushes at least every FLUSH_S wall seconds while events arrive)."""
+    from framework.core.events import Message
+    from framework.runtime.event_log import FLUSH_AFTER
+
+    log = tmp_path / "run.jsonl"
+    proc = start(
+        "run", SCRIPT, "--realtime", "--speed", "10", "--decision", "random", "--log", str(log), "-q",
+        env=_env(tmp_path),
+    )  # fmt: skip
+    procs.append(proc)
+
+    def logged() -> list[Message]:
+        return [Message.from_json(line) for line in _complete_lines(log)]
+
+    def boundary(messages: list[Message]) -> bool:
+        return any(type(m.event).__name__ in FLUSH_AFTER for m in messages)
+
+    # The first round lasts 44 s of the script (4.4 s here): until it ends only the timed flush
+    # can bring events to the file.
+    wait_until(
+        lambda: (m := logged()) and (m[-1].time >= 5.0 or boundary(m)) or proc.poll() is not None,
+        300,
+        "events in the log",
+    )
+    assert proc.poll() is None, proc.communicate()
+    before = logged()
+    assert not boundary(before), "nothing reached the log before the first round ended"
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=60)
+    text = log.read_text(encoding="utf-8")
+    assert text.endswith("\n"), text[-300:]  # no half-written line
+    after = [Message.from_json(line) for line in text.splitlines()]  # every line parses
+    assert len(after) >= len(before) and after[-1].time >= 5.0
