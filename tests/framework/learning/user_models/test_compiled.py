@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import logging
+import subprocess
 from pathlib import Path
 from typing import Any
 
@@ -172,3 +173,97 @@ def test_compile_model_command(
     dt_path = save_model(dt.model, tmp_path / "dt.hrimodel", dt.metadata)
     assert main(["compile-model", str(dt_path)]) == 2
     assert "only LightGBM models compile" in capsys.readouterr().err
+
+
+class _Started:
+    """Stands in for ``subprocess.Popen`` in :func:`compile_in_background`: records each call
+    and starts the real process only with ``real=True``."""
+
+    def __init__(self, real: bool = False) -> None:
+        self.real = real
+        self.calls: list[tuple[list[str], dict[str, Any]]] = []
+        self.procs: list[subprocess.Popen[bytes]] = []
+
+    def __call__(self, argv: list[str], **kwargs: Any) -> Any:
+        self.calls.append((argv, kwargs))
+        if self.real:
+            self.procs.append(_REAL_POPEN(argv, **kwargs))
+            return self.procs[-1]
+        return None
+
+
+_REAL_POPEN = subprocess.Popen
+
+
+def test_the_background_compile_runs_apart_on_one_thread(
+    small: Any, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The child that compiles in the background: its own session, no terminal input, one thread
+    in every numeric library, its output in ``compiled/background.log``."""
+    monkeypatch.setenv("HRI_DATA_DIR", str(tmp_path / "data"))
+    monkeypatch.delenv("HRI_BACKGROUND_COMPILE", raising=False)
+    model, _, meta = small
+    path = save_model(model, tmp_path / "small.hrimodel", meta)
+    started = _Started()
+    monkeypatch.setattr(subprocess, "Popen", started)
+    log_path = compiled_mod.compile_in_background(path, min_trees=0)
+    assert log_path == compiled_mod.compiled_cache_dir() / "background.log"
+    [(argv, kwargs)] = started.calls
+    assert argv[-3:] == ["compile-model", str(path.resolve()), "--background"]
+    assert kwargs["start_new_session"] and kwargs["stdin"] == subprocess.DEVNULL
+    env = kwargs["env"]
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+        assert env[var] == "1"
+    monkeypatch.setenv("HRI_BACKGROUND_COMPILE", "0")
+    assert compiled_mod.compile_in_background(path, min_trees=0) is None
+    assert len(started.calls) == 1
+
+
+def test_compile_model_background_lowers_its_priority_to_one_core(
+    small: Any, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import os
+
+    monkeypatch.setenv("HRI_DATA_DIR", str(tmp_path / "data"))
+    model, _, meta = small
+    path = save_model(model, tmp_path / "small.hrimodel", meta)
+    niced: list[int] = []
+    pinned: list[set[int]] = []
+    monkeypatch.setattr(os, "nice", lambda n: niced.append(n) or n)
+    monkeypatch.setattr(os, "sched_setaffinity", lambda pid, cpus: pinned.append(set(cpus)), raising=False)
+    assert main(["compile-model", str(path), "--background"]) == 0
+    assert niced == [19]
+    assert all(len(cpus) == 1 for cpus in pinned) and len(pinned) == (hasattr(os, "sched_getaffinity"))
+    assert CompiledLightGBM.is_cached(model)
+
+
+def test_a_background_compile_is_announced_and_leaves_no_lock_file(
+    small: Any, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A run whose model is not compiled yet says that it compiles it in the background and where
+    the log is; the real child then compiles it and leaves the cache without lock files."""
+    monkeypatch.setenv("HRI_DATA_DIR", str(tmp_path / "data"))
+    monkeypatch.delenv("HRI_BACKGROUND_COMPILE", raising=False)
+    model, _, meta = small
+    path = save_model(model, tmp_path / "small.hrimodel", meta)
+    started = _Started(real=True)
+    monkeypatch.setattr(subprocess, "Popen", started)
+    real = compiled_mod.compile_in_background
+    monkeypatch.setattr(compiled_mod, "compile_in_background", lambda p: real(p, min_trees=0))
+    try:
+        assert main(["run", str(INTERVIEW), "--model", str(path), "--seed", "1", "--horizon", "2"]) == 0
+        out = capsys.readouterr().out
+        log_path = compiled_mod.compiled_cache_dir() / "background.log"
+        assert "compiling the model's trees with lleaves in the background" in out
+        assert str(log_path) in " ".join(out.split())  # whatever the line breaks
+        [child] = started.procs
+        assert child.wait(timeout=600) == 0, log_path.read_text()
+    finally:
+        for p in started.procs:
+            if p.poll() is None:
+                p.kill()
+                p.wait(timeout=30)
+    assert CompiledLightGBM.is_cached(model)
+    assert not list(compiled_mod.compiled_cache_dir().glob("*.lock")), list(
+        compiled_mod.compiled_cache_dir().iterdir()
+    )
