@@ -126,6 +126,14 @@ def test_the_summary_reports_the_setup_apart(capsys: pytest.CaptureFixture[str])
     assert wall < 0.6 or "plus" in out  # the setup's 0.6 s are not in the run's wall time
 
 
+def test_the_session_line_comes_before_the_face_found(capsys: pytest.CaptureFixture[str]) -> None:
+    """The issue: "face found" (the participant sitting down) was printed before "session:"."""
+    assert main(["run", str(INTERVIEW), "--decision", "random", "--seed", "0"]) == 0
+    out = capsys.readouterr().out
+    assert "session:" in out and "face found" in out, out
+    assert out.index("session:") < out.index("face found"), out
+
+
 def test_the_compile_lock_leaves_no_file_and_serialises(tmp_path: Path) -> None:
     import threading
 
