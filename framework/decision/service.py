@@ -639,7 +639,11 @@ class DecisionService:
         threading.Thread(target=work, name=f"decide:{c.name}", daemon=True).start()
         deadline = self.limits.decision_deadline_s
         try:
-            return await asyncio.wait_for(asyncio.shield(done), deadline)
+            # Not asyncio.wait_for: on Python 3.11 it returns the result, and swallows the
+            # cancellation, when the task is cancelled just as the decision arrives; stop() then
+            # waited for ever for a worker that went on serving (seen under a flood).
+            async with asyncio.timeout(deadline):
+                return await asyncio.shield(done)
         except TimeoutError:
             self.stats.timeouts += 1
             c.counts["timeouts"] += 1

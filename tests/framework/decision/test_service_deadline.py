@@ -174,3 +174,47 @@ def test_the_service_answers_and_stops_on_sigterm_while_a_model_is_stuck(
     assert proc.returncode == 0 and "Traceback" not in err, err
     summary: dict[str, Any] = json.loads(stats.read_text())
     assert summary["timeouts"] == 1 and summary["errors"] == 2, summary
+
+
+def test_a_worker_cancelled_as_its_decision_arrives_is_cancelled() -> None:
+    """The flake behind 'hri serve decision did not exit within 60 s of SIGTERM' after a flood:
+    ``asyncio.wait_for`` (Python 3.11) returned the decision and swallowed the cancellation
+    when it came just after the decision was settled; the worker went on serving and stop()
+    waited for it for ever. Whenever the cancellation lands, the wait is cancelled now."""
+
+    async def main() -> None:
+        bus = EventBus(WallClock())
+        svc = DecisionService(bus, module="random")
+        await svc.start()
+        await bus.start()
+        loop = asyncio.get_running_loop()
+        c = svc._client("c", "r", loop.time())
+        assert c is not None
+        outcomes = set()
+        for hops in range(8):  # the cancellation 0..7 callbacks after the decision's
+            task = loop.create_task(svc._decide(c, CTX))
+            await asyncio.sleep(0)  # its thread is started
+            for t in threading.enumerate():
+                if t.name == "decide:c":
+                    t.join(30)  # blocking the loop: the decision is settled on it next
+            cancelled: list[bool] = []
+
+            def cancel_after(
+                n: int, task: asyncio.Task[Decision] = task, cancelled: list[bool] = cancelled
+            ) -> None:
+                if n:
+                    loop.call_soon(cancel_after, n - 1)
+                else:
+                    cancelled.append(task.cancel())  # False: the task had already returned
+
+            loop.call_soon(cancel_after, hops)
+            await asyncio.wait([task])
+            while not cancelled:
+                await asyncio.sleep(0)
+            assert task.cancelled() == cancelled[0], f"cancelled {hops} callbacks after the decision"
+            outcomes.add(task.cancelled())
+        assert outcomes == {True, False}  # both sides of the race were tried
+        await svc.stop()
+        await bus.stop()
+
+    WallClock().run(main())
