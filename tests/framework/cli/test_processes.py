@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.support.paths import INTERVIEW, REPO_ROOT
+from tests.support.paths import HRI, INTERVIEW, REPO_ROOT
 
 SCRIPT = str(INTERVIEW)
 
@@ -55,9 +55,10 @@ def wait_until(cond: object, timeout: float, what: str) -> None:
     raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
 
 
-def start(*argv: str, env: dict[str, str]) -> subprocess.Popen[str]:
+def start(*argv: str, env: dict[str, str], hri: list[str] = HRI) -> subprocess.Popen[str]:
+    """``hri ARGV`` in its own session (``python -m framework.cli.main`` unless ``hri`` says)."""
     return subprocess.Popen(
-        [sys.executable, "-m", "framework.cli.main", *argv],
+        [*hri, *argv],
         cwd=REPO_ROOT,
         env=env,
         stdout=subprocess.PIPE,
@@ -259,15 +260,7 @@ def test_a_stop_signal_during_start_up_prints_one_line(
         "PAUSE_AT": module,
         "PAUSED": str(paused),
     }
-    proc = subprocess.Popen(
-        [str(HRI_SCRIPT), "run", SCRIPT, "-q"],
-        cwd=REPO_ROOT,
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
+    proc = start("run", SCRIPT, "-q", env=env, hri=[str(HRI_SCRIPT)])
     procs.append(proc)
     wait_until(lambda: paused.exists() or proc.poll() is not None, 120, f"the import of {module}")
     os.kill(proc.pid, sig)
