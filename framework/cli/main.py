@@ -6,6 +6,8 @@ code). User errors (:class:`~framework.core.errors.HriError`) print as one-line 
 non-zero exit; Ctrl-C exits 130, SIGTERM 143 (the services, `hri serve decision` and `hri robot
 serve`, stop cleanly and exit 0); an unexpected failure prints a short internal-error line
 (``--debug`` shows the traceback).
+The ``hri`` console script is :mod:`framework.cli.entry`, which handles stop signals while
+this module is imported.
 """
 
 from __future__ import annotations

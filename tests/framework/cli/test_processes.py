@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.support.paths import INTERVIEW, REPO_ROOT
+from tests.support.paths import HRI, INTERVIEW, REPO_ROOT
 
 SCRIPT = str(INTERVIEW)
 
@@ -55,9 +55,10 @@ def wait_until(cond: object, timeout: float, what: str) -> None:
     raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
 
 
-def start(*argv: str, env: dict[str, str]) -> subprocess.Popen[str]:
+def start(*argv: str, env: dict[str, str], hri: list[str] = HRI) -> subprocess.Popen[str]:
+    """``hri ARGV`` in its own session (``python -m framework.cli.main`` unless ``hri`` says)."""
     return subprocess.Popen(
-        [sys.executable, "-m", "framework.cli.main", *argv],
+        [*hri, *argv],
         cwd=REPO_ROOT,
         env=env,
         stdout=subprocess.PIPE,
@@ -214,3 +215,105 @@ def test_die_with_parent_in_a_plain_pool(tmp_path: Path) -> None:
         except OSError:
             pass
         proc.wait(timeout=30)
+
+
+#: The console script of this environment (``[project.scripts]``), as a user runs it.
+HRI_SCRIPT = Path(sys.executable).with_name("hri")
+
+#: A ``sitecustomize`` that stops the start-up at the import of one module (``$PAUSE_AT``) and
+#: says so (creates ``$PAUSED``): the signal then lands at that moment whatever the machine's speed.
+PAUSE_AT_IMPORT = """\
+import os, sys, time
+class _PauseAt:
+    def find_spec(self, name, path=None, target=None):
+        if name == os.environ["PAUSE_AT"]:
+            sys.meta_path.remove(self)
+            open(os.environ["PAUSED"], "w").close()
+            time.sleep(120)
+        return None
+sys.meta_path.insert(0, _PauseAt())
+"""
+
+
+@pytest.mark.parametrize(
+    ("module", "sig"),
+    [
+        ("framework.cli.main", signal.SIGINT),  # the first thing the console script imports
+        ("framework.core.errors", signal.SIGINT),  # in the middle of framework.cli.main's imports
+        ("logging", signal.SIGTERM),
+        ("framework.cli.run_cmd", signal.SIGINT),  # main() builds the parser: its own handlers
+    ],
+)
+def test_a_stop_signal_during_start_up_prints_one_line(
+    tmp_path: Path, procs: list[subprocess.Popen[str]], module: str, sig: int
+) -> None:
+    """Ctrl-C in the first instants of ``hri``: before, a KeyboardInterrupt traceback from the
+    imports of framework.cli.main (and exit by SIGINT); now ``interrupted`` and 130 (143)."""
+    assert "framework.cli.entry" in HRI_SCRIPT.read_text(), (
+        f"{HRI_SCRIPT} is stale: reinstall the package (pip install -e .)"
+    )
+    (tmp_path / "sitecustomize.py").write_text(PAUSE_AT_IMPORT)
+    paused = tmp_path / "paused"
+    env = {
+        **_env(tmp_path),
+        "PYTHONPATH": os.pathsep.join(filter(None, [str(tmp_path), os.environ.get("PYTHONPATH")])),
+        "PAUSE_AT": module,
+        "PAUSED": str(paused),
+    }
+    proc = start("run", SCRIPT, "-q", env=env, hri=[str(HRI_SCRIPT)])
+    procs.append(proc)
+    wait_until(lambda: paused.exists() or proc.poll() is not None, 120, f"the import of {module}")
+    os.kill(proc.pid, sig)
+    _, err = proc.communicate(timeout=120)
+    assert "Traceback" not in err, err
+    assert proc.returncode == 128 + sig, (proc.returncode, err)
+    assert err.strip().splitlines() == ["interrupted"], err
+
+
+def _complete_lines(path: Path) -> list[str]:
+    """The lines of a file that end with a newline (a line being written is not one yet)."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError:
+        return []
+    return text.splitlines()[: text.count("\n")]
+
+
+def test_a_real_time_run_killed_with_sigkill_leaves_its_log_up_to_the_kill(
+    tmp_path: Path, procs: list[subprocess.Popen[str]]
+) -> None:
+    """``kill -9`` of a real-time run: every line of the log is complete JSON, and the log holds
+    the events up to about a second before the kill, not only those up to the last round
+    boundary (the writer flushes at least every FLUSH_S wall seconds while events arrive)."""
+    from framework.core.events import Message
+    from framework.runtime.event_log import FLUSH_AFTER
+
+    log = tmp_path / "run.jsonl"
+    proc = start(
+        "run", SCRIPT, "--realtime", "--speed", "10", "--decision", "random", "--log", str(log), "-q",
+        env=_env(tmp_path),
+    )  # fmt: skip
+    procs.append(proc)
+
+    def logged() -> list[Message]:
+        return [Message.from_json(line) for line in _complete_lines(log)]
+
+    def boundary(messages: list[Message]) -> bool:
+        return any(type(m.event).__name__ in FLUSH_AFTER for m in messages)
+
+    # The first round lasts 44 s of the script (4.4 s here): until it ends only the timed flush
+    # can bring events to the file.
+    wait_until(
+        lambda: (m := logged()) and (m[-1].time >= 5.0 or boundary(m)) or proc.poll() is not None,
+        300,
+        "events in the log",
+    )
+    assert proc.poll() is None, proc.communicate()
+    before = logged()
+    assert not boundary(before), "nothing reached the log before the first round ended"
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=60)
+    text = log.read_text(encoding="utf-8")
+    assert text.endswith("\n"), text[-300:]  # no half-written line
+    after = [Message.from_json(line) for line in text.splitlines()]  # every line parses
+    assert len(after) >= len(before) and after[-1].time >= 5.0
