@@ -22,6 +22,7 @@ Worker processes never handle these signals: they die with their parent
 from __future__ import annotations
 
 import contextlib
+import os
 import signal
 import sys
 import threading
@@ -51,7 +52,29 @@ class Interrupted(KeyboardInterrupt):
         return 128 + self.signum
 
 
+#: logging's ``os.register_at_fork`` callbacks (Python 3.11 and 3.12; 3.13 renamed them).
+#: An exception raised in an at-fork callback is printed as "Exception ignored" and dropped, and
+#: these run in the parent right after every fork (a worker pool starting): a stop signal landing
+#: there would be lost, and the run would go on.
+_FORK_HOOKS = frozenset({"_acquireLock", "_releaseLock"})
+
+
+def _in_fork_hook(frame: FrameType | None) -> bool:
+    while frame is not None:
+        code = frame.f_code
+        if code.co_name in _FORK_HOOKS and code.co_filename.endswith(os.path.join("logging", "__init__.py")):
+            return True
+        frame = frame.f_back
+    return False
+
+
 def _raise(signum: int, frame: FrameType | None) -> None:
+    if _in_fork_hook(frame):
+        # raised here it would be ignored: deliver the same signal again a moment later
+        redeliver = threading.Timer(0.05, os.kill, (os.getpid(), signum))
+        redeliver.daemon = True
+        redeliver.start()
+        return
     raise Interrupted(signum)
 
 

@@ -9,9 +9,11 @@ import signal
 import threading
 import time
 from collections.abc import Callable
+from typing import Any
 
 import pytest
 
+from framework.core import signals
 from framework.core.signals import STOP_SIGNALS, on_stop_signal, record_stop_signals
 
 DEADLINE_S = 30.0
@@ -77,3 +79,28 @@ def test_on_stop_signal_calls_back_once_or_every_time(once: bool) -> None:
 
     assert asyncio.run(asyncio.wait_for(main(), DEADLINE_S)) == list(STOP_SIGNALS)
     assert calls == [int(signal.SIGTERM)] * (1 if once else 2)
+
+
+def test_a_stop_signal_inside_a_fork_hook_is_delivered_again() -> None:
+    """Python ignores an exception raised in an ``os.register_at_fork`` callback (logging's run
+    in the parent after every fork, a worker pool starting): Ctrl-C landing there was lost and
+    the run went on. The handler sends the signal again instead, to be raised outside the hook."""
+    if threading.current_thread() is not threading.main_thread():
+        pytest.skip("signal handlers are installed in the main thread only")
+    code = compile(
+        "import sys\ndef _releaseLock():\n    return sys._getframe()\n",
+        os.path.join("lib", "logging", "__init__.py"),
+        "exec",
+    )
+    namespace: dict[str, Any] = {}
+    exec(code, namespace)
+    hook_frame = namespace["_releaseLock"]()
+    with signals.stop_signals_raise(), pytest.raises(signals.Interrupted) as info:
+        try:
+            signals._raise(signal.SIGINT, hook_frame)
+        except signals.Interrupted:
+            pytest.fail("raised inside a fork hook, where Python would ignore it")
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:  # the signal comes again and is raised here
+            time.sleep(0.01)
+    assert info.value.exit_code == 130
