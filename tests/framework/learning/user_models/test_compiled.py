@@ -280,11 +280,13 @@ def test_a_background_compile_is_announced_and_leaves_no_lock_file(
     path = save_model(model, tmp_path / "small.hrimodel", meta)
     started = _Started(real=True)
     monkeypatch.setattr(subprocess, "Popen", started)
+    from framework.decision import mpc as mpc_mod
+
     real = compiled_mod.compile_in_background
-    monkeypatch.setattr(compiled_mod, "compile_in_background", lambda p: real(p, min_trees=0))
+    monkeypatch.setattr(mpc_mod, "compile_in_background", lambda p: real(p, min_trees=0))  # the MPC's name
     try:
         assert main(["run", str(INTERVIEW), "--model", str(path), "--seed", "1", "--horizon", "2"]) == 0
-        out = capsys.readouterr().out
+        out = capsys.readouterr().err  # the run's reporter: the terminal, not the event log
         log_path = compiled_mod.compiled_cache_dir() / "background.log"
         assert "compiling the model's trees with lleaves in the background" in out
         assert str(log_path) in " ".join(out.split())  # whatever the line breaks
