@@ -100,10 +100,14 @@ def _install(pkg: Path, site: Path) -> str:
     base = [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--target", str(site)]
     # without build isolation first (fast, offline); setuptools < 70.1 without 'wheel' cannot build
     # a wheel that way, so then with isolation (pip fetches the build backend from the index)
-    import setuptools
-
-    version = tuple(int(x) for x in setuptools.__version__.split(".")[:2])
-    offline_build = version >= (70, 1) or importlib.util.find_spec("wheel") is not None
+    # (a Python 3.12 venv has no setuptools at all: then only the isolated build can work)
+    try:
+        import setuptools
+    except ImportError:
+        offline_build = False
+    else:
+        version = tuple(int(x) for x in setuptools.__version__.split(".")[:2])
+        offline_build = version >= (70, 1) or importlib.util.find_spec("wheel") is not None
     for extra in ([["--no-build-isolation"]] if offline_build else []) + [[]]:
         proc = subprocess.run([*base, *extra, str(pkg)], capture_output=True, text=True, timeout=180)
         if proc.returncode == 0:
