@@ -8,7 +8,7 @@ from typing import Any
 import pytest
 
 from framework.core.events import GAZE_DIRECTIONS, EmotionSample, GazeSample, SilenceDetected
-from framework.interaction.expressive_state import ExpressiveState
+from framework.interaction.expressive_state import ADAPTIVE_ACTIONS, ExpressiveState
 from framework.interaction.observation import observe_round
 from framework.interaction.reward import PAPER_REWARD
 from simulator.batch.talk import observe_answer
@@ -171,21 +171,7 @@ def test_an_individual_who_dislikes_vivid_gestures_is_judged_by_their_reactions(
 
 # --------------------------------------------------------------------------- look-ahead personas
 LOOK_AHEAD = ("lively", "steady", "contrast")
-SINGLE_STEPS = (
-    "louder",
-    "quieter",
-    "gesture_normal",
-    "gesture_calm",
-    "gesture_vivid",
-    "faster",
-    "slower",
-    "pitch_higher",
-    "pitch_lower",
-    "movements_on",
-    "movements_off",
-    "gaze_on",
-    "gaze_off",
-)
+SINGLE_STEPS = ADAPTIVE_ACTIONS[1:]  # every action but "nothing"
 
 
 def test_look_ahead_personas_are_traps_for_a_greedy_step() -> None:
