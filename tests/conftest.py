@@ -6,7 +6,9 @@
 * every script the loader accepts during the suite (shipped scripts and every script a test
   writes) must also validate against the JSON Schema ``hri schema`` generates, read as an editor
   reads it (YAML 1.2): the loader and the schema come from one grammar, and this keeps them
-  agreeing on every script the tests know.
+  agreeing on every script the tests know;
+* hypothesis draws the same examples on every run (profile ``suite``; ``HYPOTHESIS_PROFILE=explore``
+  for a wider, fresh search).
 """
 
 from __future__ import annotations
@@ -18,8 +20,15 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from hypothesis import settings
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+
+# Property-based tests draw the same examples on every run (no example database, a fixed seed):
+# the suite passes or fails the same way each time; HYPOTHESIS_PROFILE=explore searches afresh.
+settings.register_profile("suite", derandomize=True, database=None)
+settings.register_profile("explore", max_examples=2000)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "suite"))
 if "HRI_DATA_DIR" not in os.environ:
     os.environ["HRI_DATA_DIR"] = tempfile.mkdtemp(prefix="hri-test-data-")
     os.environ["_HRI_TEST_OWNS_DATA_DIR"] = "1"

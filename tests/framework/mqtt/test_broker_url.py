@@ -7,7 +7,7 @@ from pathlib import Path
 from urllib.parse import quote
 
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from framework.core.errors import ConfigError
@@ -161,6 +161,7 @@ def _windows(secret: str) -> list[str]:
 
 @settings(max_examples=300, deadline=None)
 @given(password=_passwords, template=st.sampled_from(_TEMPLATES), encode=st.booleans())
+@example(password="ααα@ααα", template="mqtt://robot:{}", encode=False)  # host text == password text
 def test_no_part_of_the_password_is_ever_shown(password: str, template: str, encode: bool) -> None:
     url = template.format(quote(password, safe="") if encode else password)
     try:
@@ -170,7 +171,10 @@ def test_no_part_of_the_password_is_ever_shown(password: str, template: str, enc
         leaked = [w for w in _windows(password) if w in shown]
     else:  # accepted: str() and repr() mask the password (the user name is shown)
         shown = str(u) + repr(u)
-        leaked = [w for w in _windows(u.password or "") if w in shown]
+        # what is shown apart from the parts it must show (a host or user name may happen to share
+        # text with the password: 'mqtt://robot:ααα@ααα' has the password 'ααα' and the host 'ααα')
+        rest = shown.replace(u.host, "").replace(u.username or "", "")
+        leaked = [w for w in _windows(u.password or "") if w in rest]
     assert not leaked, (url, shown)
 
 
